@@ -1,0 +1,2 @@
+//! The `lwrd` command line.
+fn main() {}
