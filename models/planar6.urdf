@@ -22,25 +22,24 @@
                        planar6_base origin.
       planar6_joint_2 .. planar6_joint_6  revolute about +z.  Positive angles are
                        counter-clockwise in an x-right, y-up view.
-    Zero pose (q = 0):
-      link 1 (the column on the carriage) points along +y, so joint 2 is 0.25 m above the rail,
-      at (q1, 0.25).  Links 2-6 point along +x: in each link frame the bar runs from the origin
-      to (0.5, 0, 0), where the next joint (or the TCP) is.  So at q = 0 the arm lies
-      horizontal, pointing right.  The TCP is at (2.5, 0.25).
-      The absolute angle of link k (k = 2..6) is q2 + ... + qk.
-    TCP: frame `tcp`, fixed at the tip of link 6, 0.5 m along link 6's x axis.  Its x axis points
-      along the last link, so the TCP orientation about z is q2 + ... + q6.
-      At the desired initial configuration (0, 45, -45, -45, -45, -45 deg) the TCP is at
-      (0.5 + sqrt(2)/4, -0.25 - sqrt(2)/4) = (0.853553, -0.603553) m, with orientation -135 deg.  At the simulation start
-      (0, 40, -40, -50, -40, -50 deg) it is at (0.821394, -0.633022) m, -140 deg.  In this
-      convention both poses curl the arm down and back: the TCP is below the rail level.
+    Zero pose (q = 0): the arm stands straight up, as the LWR does at q = 0.
+      Link 1 (the column on the carriage) points along +y, so joint 2 is 0.25 m above the rail,
+      at (q1, 0.25).  Links 2-6 continue along +y: in each link frame the bar runs from the
+      origin to (0, 0.5, 0), where the next joint (or the TCP) is.  The TCP is at (q1, 2.75).
+      The absolute angle of link k (k = 2..6), counter-clockwise from +y, is q2 + ... + qk;
+      a link at angle a points along (-sin a, cos a).
+    TCP: frame `tcp`, fixed at the tip of link 6, 0.5 m along link 6's y axis, axes parallel
+      to link 6's, so the TCP orientation about z is q2 + ... + q6.
+      At the desired initial configuration (0, 45, -45, -45, -45, -45 deg) the arm arches up
+      and over and the last link points down and to the right: the TCP is at
+      (0.5 + sqrt(2)/4, 0.75 + sqrt(2)/4) = (0.853553, 1.103553) m, orientation -135 deg.
     Limits (NOT from the paper; they are chosen so that they never bind in the paper's
       simulations):
       joint 1: +-2 m, 10 m/s, 1000 N.
       joints 2-6: +-pi rad, 10 rad/s, 1000 N·m.  The largest static load, joint 2 with the
       arm horizontal, is 6.25 kg·m x 9.81 = 61.3 N·m.
     Inertials: URDF has no point-mass element.  Each moving link therefore has mass 1, its
-      inertial origin at the bar's midpoint (link 1: (0, 0.125, 0); links 2-6: (0.25, 0, 0)),
+      inertial origin at the bar's midpoint (link 1: (0, 0.125, 0); links 2-6: (0, 0.25, 0)),
       and an all-zero inertia tensor, which is a point mass.  A zero tensor is physically valid:
       it is positive semi-definite and meets the triangle inequality with equality.  Tools that
       demand a strictly positive-definite tensor need a tiny diagonal added.  MuJoCo 4.0.1, for
@@ -84,10 +83,10 @@
     <axis xyz="0 0 1"/>
     <limit lower="-3.141592653589793" upper="3.141592653589793" velocity="10.0" effort="1000.0"/>
   </joint>
-  <!-- links 2-6: bars of 0.5 m along their own +x; 1 kg point mass at 0.25 m -->
+  <!-- links 2-6: bars of 0.5 m along their own +y; 1 kg point mass at 0.25 m -->
   <link name="planar6_link_2">
     <inertial>
-      <origin xyz="0.25 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0.25 0" rpy="0 0 0"/>
       <mass value="1.0"/>
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
     </inertial>
@@ -96,13 +95,13 @@
   <joint name="planar6_joint_3" type="revolute">
     <parent link="planar6_link_2"/>
     <child link="planar6_link_3"/>
-    <origin xyz="0.5 0 0" rpy="0 0 0"/>
+    <origin xyz="0 0.5 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-3.141592653589793" upper="3.141592653589793" velocity="10.0" effort="1000.0"/>
   </joint>
   <link name="planar6_link_3">
     <inertial>
-      <origin xyz="0.25 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0.25 0" rpy="0 0 0"/>
       <mass value="1.0"/>
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
     </inertial>
@@ -111,13 +110,13 @@
   <joint name="planar6_joint_4" type="revolute">
     <parent link="planar6_link_3"/>
     <child link="planar6_link_4"/>
-    <origin xyz="0.5 0 0" rpy="0 0 0"/>
+    <origin xyz="0 0.5 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-3.141592653589793" upper="3.141592653589793" velocity="10.0" effort="1000.0"/>
   </joint>
   <link name="planar6_link_4">
     <inertial>
-      <origin xyz="0.25 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0.25 0" rpy="0 0 0"/>
       <mass value="1.0"/>
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
     </inertial>
@@ -126,13 +125,13 @@
   <joint name="planar6_joint_5" type="revolute">
     <parent link="planar6_link_4"/>
     <child link="planar6_link_5"/>
-    <origin xyz="0.5 0 0" rpy="0 0 0"/>
+    <origin xyz="0 0.5 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-3.141592653589793" upper="3.141592653589793" velocity="10.0" effort="1000.0"/>
   </joint>
   <link name="planar6_link_5">
     <inertial>
-      <origin xyz="0.25 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0.25 0" rpy="0 0 0"/>
       <mass value="1.0"/>
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
     </inertial>
@@ -141,23 +140,23 @@
   <joint name="planar6_joint_6" type="revolute">
     <parent link="planar6_link_5"/>
     <child link="planar6_link_6"/>
-    <origin xyz="0.5 0 0" rpy="0 0 0"/>
+    <origin xyz="0 0.5 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-3.141592653589793" upper="3.141592653589793" velocity="10.0" effort="1000.0"/>
   </joint>
   <link name="planar6_link_6">
     <inertial>
-      <origin xyz="0.25 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0.25 0" rpy="0 0 0"/>
       <mass value="1.0"/>
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
     </inertial>
   </link>
 
-  <!-- TCP at the tip of link 6; x along the last link -->
+  <!-- TCP at the tip of link 6; axes parallel to link 6 -->
   <joint name="planar6_tcp_joint" type="fixed">
     <parent link="planar6_link_6"/>
     <child link="tcp"/>
-    <origin xyz="0.5 0 0" rpy="0 0 0"/>
+    <origin xyz="0 0.5 0" rpy="0 0 0"/>
   </joint>
   <link name="tcp"/>
 
