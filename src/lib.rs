@@ -1,1 +1,9 @@
-//! lwrd: hard-real-time torque control for the KUKA LWR IV+ over FRI.
+//! lwrd: hard-real-time torque control for the KUKA LWR IV+ over FRI 1.x.
+//!
+//! - [`model`]: URDF to a fixed-size serial-chain model; kinematics and dynamics.
+//!
+//! The FRI datagrams live in the workspace crate [`fri_protocol`].
+
+pub mod model;
+
+pub use fri_protocol;

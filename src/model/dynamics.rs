@@ -1,0 +1,208 @@
+//! Joint-space dynamics `M(q) q̈ + C(q, q̇) q̇ + g(q) = τ` of a serial chain.
+//!
+//! Two independent algorithms, so that each checks the other:
+//!
+//! - **Composite bodies** (one backward pass over the forward pass's axes): the mass matrix
+//!   (CRBA), gravity, and the Christoffel-consistent Coriolis matrix of Echeandia & Wensing
+//!   (2021), `C = Σ_k J_kᵀ (I_k J̇_k + B_k J_k)`. In base-frame Plücker coordinates the column
+//!   of joint `j` is `S_j` in every body it moves, so with subtree sums `I^c_j = Σ_{k≥j} I_k`
+//!   and `B^c_j = Σ_{k≥j} B_k`:
+//!   `M_ij = S_iᵀ I^c_j S_j`, and `C_ij = S_iᵀ (I^c_m Ṡ_j + B^c_m S_j)` with `m = max(i, j)`.
+//! - **Recursive Newton–Euler** (RNEA): `τ(q, q̇, q̈)` from body accelerations and forces.
+//!
+//! Both add the armature (reflected rotor inertia): `M ← M + diag(a)`, `τ ← τ + a ∘ q̈`.
+
+use super::spatial::{CoriolisOperator, Force, Motion, Real, SpatialInertia, real};
+use super::{Kinematics, Model};
+use nalgebra::{IsometryMatrix3, SMatrix, SVector, Vector3};
+
+/// Where the composite pass writes; `None` skips that output (and its cost).
+pub(crate) struct CompositeOutputs<'a, T: Real, const N: usize> {
+    pub(crate) mass_matrix: Option<&'a mut SMatrix<T, N, N>>,
+    pub(crate) coriolis: Option<&'a mut SMatrix<T, N, N>>,
+    pub(crate) gravity: Option<&'a mut SVector<T, N>>,
+}
+
+impl<const N: usize> Model<N> {
+    /// Inertia of body `k` at `pose`, about the base origin in `base`.
+    #[inline(always)]
+    fn world_inertia<T: Real>(&self, k: usize, pose: &IsometryMatrix3<T>) -> SpatialInertia<T> {
+        let body = &self.bodies[k];
+        let r = pose.rotation.matrix();
+        let com = pose.transform_point(&body.com.map(real::<T>).into()).coords;
+        let inertia_com = r * body.inertia.map(real::<T>) * r.transpose();
+        SpatialInertia::from_com(real(body.mass), &com, &inertia_com)
+    }
+
+    /// The spatial acceleration of the base that stands in for gravity: `(0, −g)`.
+    #[inline(always)]
+    fn gravity_acceleration<T: Real>(&self) -> Motion<T> {
+        let g: Vector3<T> = self.gravity.map(real);
+        Motion {
+            angular: Vector3::zeros(),
+            linear: -g,
+        }
+    }
+
+    /// The composite-body backward pass over a forward pass `kin`.
+    pub(crate) fn composite_pass<T: Real>(
+        &self,
+        kin: &Kinematics<T, N>,
+        out: CompositeOutputs<'_, T, N>,
+    ) {
+        let CompositeOutputs {
+            mut mass_matrix,
+            mut coriolis,
+            mut gravity,
+        } = out;
+        let base_acceleration = self.gravity_acceleration::<T>();
+        let mut inertia_c = SpatialInertia::<T>::zero();
+        let mut coriolis_c = CoriolisOperator::<T>::zero();
+        // Per joint i: I^c_i S_i and (B^c_i)ᵀ S_i, for the lower triangle of C.
+        let mut inertia_axis = [Force::<T>::zero(); N];
+        let mut coriolis_axis_t = [Force::<T>::zero(); N];
+        for j in (0..N).rev() {
+            let inertia = self.world_inertia(j, &kin.body_pose[j]);
+            inertia_c = inertia_c.add(&inertia);
+            let s = &kin.axis[j];
+            let f_j = inertia_c.apply(s);
+            inertia_axis[j] = f_j;
+            if let Some(m) = mass_matrix.as_deref_mut() {
+                for i in 0..j {
+                    let m_ij = kin.axis[i].dot(&f_j);
+                    m[(i, j)] = m_ij;
+                    m[(j, i)] = m_ij;
+                }
+                m[(j, j)] = s.dot(&f_j) + real(self.armature[j]);
+            }
+            if let Some(g) = gravity.as_deref_mut() {
+                g[j] = s.dot(&inertia_c.apply(&base_acceleration));
+            }
+            if let Some(c) = coriolis.as_deref_mut() {
+                coriolis_c = coriolis_c.add(&CoriolisOperator::new(&inertia, &kin.velocity[j]));
+                let upper = inertia_c.apply(&kin.axis_dot[j]).add(&coriolis_c.apply(s));
+                for i in 0..=j {
+                    c[(i, j)] = kin.axis[i].dot(&upper);
+                }
+                coriolis_axis_t[j] = coriolis_c.apply_transpose(s);
+            }
+        }
+        if let Some(c) = coriolis {
+            for i in 1..N {
+                for j in 0..i {
+                    c[(i, j)] = kin.axis_dot[j].dot(&inertia_axis[i])
+                        + kin.axis[j].dot(&coriolis_axis_t[i]);
+                }
+            }
+        }
+    }
+
+    /// Joint-space mass matrix `M(q)` [kg·m², kg] (armature included), symmetric positive
+    /// definite.
+    ///
+    /// # Real-time
+    /// No allocation; one forward pass and one composite pass.
+    pub fn mass_matrix<T: Real>(&self, q: &SVector<T, N>) -> SMatrix<T, N, N> {
+        let kin = self.kinematics(q, &SVector::zeros());
+        let mut m = SMatrix::zeros();
+        self.composite_pass(
+            &kin,
+            CompositeOutputs {
+                mass_matrix: Some(&mut m),
+                coriolis: None,
+                gravity: None,
+            },
+        );
+        m
+    }
+
+    /// Gravity torque `g(q) = ∂V/∂q` [N·m, N]: the torque that holds the robot still.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn gravity_torque<T: Real>(&self, q: &SVector<T, N>) -> SVector<T, N> {
+        let kin = self.kinematics(q, &SVector::zeros());
+        let mut g = SVector::zeros();
+        self.composite_pass(
+            &kin,
+            CompositeOutputs {
+                mass_matrix: None,
+                coriolis: None,
+                gravity: Some(&mut g),
+            },
+        );
+        g
+    }
+
+    /// The Christoffel-consistent Coriolis matrix `C(q, q̇)` [N·m·s], with `Ṁ = C + Cᵀ`.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn coriolis_matrix<T: Real>(
+        &self,
+        q: &SVector<T, N>,
+        dq: &SVector<T, N>,
+    ) -> SMatrix<T, N, N> {
+        let kin = self.kinematics(q, dq);
+        let mut c = SMatrix::zeros();
+        self.composite_pass(
+            &kin,
+            CompositeOutputs {
+                mass_matrix: None,
+                coriolis: Some(&mut c),
+                gravity: None,
+            },
+        );
+        c
+    }
+
+    /// Inverse dynamics by the recursive Newton–Euler algorithm:
+    /// `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)` [N·m, N], armature included.
+    ///
+    /// # Real-time
+    /// No allocation; O(N).
+    pub fn rnea<T: Real>(
+        &self,
+        q: &SVector<T, N>,
+        dq: &SVector<T, N>,
+        ddq: &SVector<T, N>,
+    ) -> SVector<T, N> {
+        let kin = self.kinematics(q, dq);
+        let mut acceleration = self.gravity_acceleration::<T>();
+        let mut body_force = [Force::<T>::zero(); N];
+        for k in 0..N {
+            acceleration = acceleration
+                .add_scaled(&kin.axis[k], ddq[k])
+                .add_scaled(&kin.axis_dot[k], dq[k]);
+            let inertia = self.world_inertia(k, &kin.body_pose[k]);
+            let v = &kin.velocity[k];
+            body_force[k] = inertia
+                .apply(&acceleration)
+                .add(&v.cross_force(&inertia.apply(v)));
+        }
+        let mut tau = SVector::zeros();
+        let mut subtree = Force::<T>::zero();
+        for k in (0..N).rev() {
+            subtree = subtree.add(&body_force[k]);
+            tau[k] = kin.axis[k].dot(&subtree) + real::<T>(self.armature[k]) * ddq[k];
+        }
+        tau
+    }
+
+    /// Forward dynamics: `q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − g(q))` [rad/s², m/s²], by RNEA for the
+    /// bias and a Cholesky factorisation of `M`. `None` if `M` is not positive definite (a
+    /// model without mass on some joint).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn forward_dynamics<T: Real>(
+        &self,
+        q: &SVector<T, N>,
+        dq: &SVector<T, N>,
+        tau: &SVector<T, N>,
+    ) -> Option<SVector<T, N>> {
+        let bias = self.rnea(q, dq, &SVector::zeros());
+        let cholesky = self.mass_matrix(q).cholesky()?;
+        Some(cholesky.solve(&(tau - bias)))
+    }
+}
