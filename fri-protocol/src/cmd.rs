@@ -17,15 +17,15 @@ pub struct CommandData {
     /// `cmdFlags`: which of the arrays below are valid; u32, offset 140. Change only in
     /// monitor mode.
     pub flags: CommandFlags,
-    /// `jntPos`: commanded joint angles [rad]; f32 ×7, offset 144. Flag `JNT_POS`.
+    /// `jntPos`: commanded joint angles \[rad\]; f32 ×7, offset 144. Flag `JNT_POS`.
     pub jnt_pos: [f32; NUM_JOINTS],
-    /// `cartPos`: commanded TCP frame (translation [m]); f32 ×12, offset 172.
+    /// `cartPos`: commanded TCP frame (translation \[m\]); f32 ×12, offset 172.
     /// Flag `CART_POS`.
     pub cart_pos: Frame,
-    /// `addJntTrq`: torque added to the controller's own joint torque [Nm]; f32 ×7,
+    /// `addJntTrq`: torque added to the controller's own joint torque \[Nm\]; f32 ×7,
     /// offset 220. Flag `JNT_TRQ`.
     pub add_jnt_trq: [f32; NUM_JOINTS],
-    /// `addTcpFT`: wrench added at the TCP, Fx Fy Fz [N] then Tz Ty Tx [Nm]; f32 ×6,
+    /// `addTcpFT`: wrench added at the TCP, Fx Fy Fz \[N\] then Tz Ty Tx \[Nm\]; f32 ×6,
     /// offset 248. Flag `TCP_FT`.
     pub add_tcp_ft: CartVector,
     /// `jntStiffness`: joint stiffness [Nm/rad]; f32 ×7, offset 272. Flag `JNT_STIFF`.

@@ -32,7 +32,7 @@ impl Frame {
         0.0, 0.0, 1.0, 0.0,
     ]);
 
-    /// Builds a frame from a rotation matrix and a translation [m].
+    /// Builds a frame from a rotation matrix and a translation \[m\].
     ///
     /// The matrix is stored as given; it is not checked or re-orthonormalised.
     pub fn from_rotation_translation(rotation: &Matrix3<f64>, translation: &Vector3<f64>) -> Self {
@@ -67,7 +67,7 @@ impl Frame {
         Matrix3::new(f(0), f(1), f(2), f(4), f(5), f(6), f(8), f(9), f(10))
     }
 
-    /// The translation [m] (indices 3, 7, 11).
+    /// The translation \[m\] (indices 3, 7, 11).
     pub fn translation(&self) -> Vector3<f64> {
         Vector3::new(
             f64::from(self.0[3]),
@@ -99,7 +99,7 @@ impl Frame {
 /// A Cartesian 6-vector in KUKA order: three linear components (x, y, z), then the three
 /// rotational ones in the order **about z, about y, about x**.
 ///
-/// Used for the TCP wrenches (`est_ext_tcp_ft`, `add_tcp_ft`: Fx Fy Fz [N], Tz Ty Tx [Nm])
+/// Used for the TCP wrenches (`est_ext_tcp_ft`, `add_tcp_ft`: Fx Fy Fz \[N\], Tz Ty Tx \[Nm\])
 /// and the Cartesian stiffness and damping (`cart_stiffness`, `cart_damping`: Cx Cy Cz,
 /// then Ca (about z), Cb (about y), Cc (about x)). [`linear`](Self::linear),
 /// [`angular`](Self::angular) and [`to_conventional`](Self::to_conventional) return the
@@ -108,8 +108,8 @@ impl Frame {
 pub struct CartVector(pub [f32; 6]);
 
 impl CartVector {
-    /// Builds the vector from its linear part (x, y, z; e.g. force [N]) and its angular part
-    /// in conventional order (about x, y, z; e.g. torque [Nm]).
+    /// Builds the vector from its linear part (x, y, z; e.g. force \[N\]) and its angular part
+    /// in conventional order (about x, y, z; e.g. torque \[Nm\]).
     pub fn from_linear_angular(linear: &Vector3<f64>, angular: &Vector3<f64>) -> Self {
         Self([
             linear.x as f32,
@@ -121,7 +121,7 @@ impl CartVector {
         ])
     }
 
-    /// The linear part (x, y, z), e.g. the force [N] of a wrench.
+    /// The linear part (x, y, z), e.g. the force \[N\] of a wrench.
     pub fn linear(&self) -> Vector3<f64> {
         Vector3::new(
             f64::from(self.0[0]),
@@ -130,7 +130,7 @@ impl CartVector {
         )
     }
 
-    /// The angular part in conventional order (about x, y, z), e.g. the torque [Nm] of a
+    /// The angular part in conventional order (about x, y, z), e.g. the torque \[Nm\] of a
     /// wrench. Reads wire indices 5, 4, 3.
     pub fn angular(&self) -> Vector3<f64> {
         Vector3::new(

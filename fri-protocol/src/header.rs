@@ -18,7 +18,7 @@ pub struct Header {
     /// The `send_seq_count` of the last packet received from the peer; u16, offset 2.
     /// A command answers a measurement by reflecting its counter here.
     pub refl_seq_count: u16,
-    /// Size of the whole datagram [bytes]: 916 (`94 03`) or 376 (`78 01`); u16, offset 4.
+    /// Size of the whole datagram \[bytes\]: 916 (`94 03`) or 376 (`78 01`); u16, offset 4.
     pub packet_size: u16,
     /// Datagram id: 0x2006 (`06 20`) measurement, 0x1005 (`05 10`) command; u16, offset 6.
     pub datagram_id: u16,

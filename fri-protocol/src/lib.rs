@@ -38,7 +38,7 @@
 //!
 //! - **Frame** ([`Frame`]: `msrCartPos`, `cmdCartPos`, `cartPos`, …): 12 f32, the top three
 //!   rows of the 4×4 homogeneous matrix, **row-major**:
-//!   `[r00 r01 r02 px, r10 r11 r12 py, r20 r21 r22 pz]`. The translation [m] is at indices
+//!   `[r00 r01 r02 px, r10 r11 r12 py, r20 r21 r22 pz]`. The translation \[m\] is at indices
 //!   3, 7, 11; the bottom row `0 0 0 1` is not sent.
 //! - **Cartesian 6-vectors** ([`CartVector`]: `estExtTcpFT`, `addTcpFT`, `cartStiffness`,
 //!   `cartDamping`): linear x y z first, then rotational **about z, about y, about x**. A
@@ -72,8 +72,10 @@
 //! msr.check_finite()?;
 //!
 //! let mut counter = SendCounter::new(0);
-//! let mut cmd = CmdDatagram::default();
-//! cmd.header = counter.reply_header(&msr.header);
+//! let mut cmd = CmdDatagram {
+//!     header: counter.reply_header(&msr.header),
+//!     ..CmdDatagram::default()
+//! };
 //! cmd.command.flags = CommandFlags::JOINT_IMPEDANCE;
 //! cmd.command.jnt_pos = msr.data.mirror_jnt_pos();
 //! cmd.check_finite()?;
@@ -102,9 +104,9 @@ pub use msr::{InterfaceState, InterfaceStatistics, MsrDatagram, RobotData, Robot
 pub use seq::{SendCounter, SeqEvent, SeqStats, SeqTracker, seq_diff};
 pub use types::{CommandFlags, ControlStrategy, FriState, Quality};
 
-/// Size of the measurement datagram [bytes].
+/// Size of the measurement datagram \[bytes\].
 pub const MSR_SIZE: usize = 916;
-/// Size of the command datagram [bytes].
+/// Size of the command datagram \[bytes\].
 pub const CMD_SIZE: usize = 376;
 /// `datagramId` of the measurement datagram (bytes `06 20` on the wire).
 pub const MSR_DATAGRAM_ID: u16 = 0x2006;

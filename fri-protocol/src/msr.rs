@@ -15,9 +15,9 @@ pub struct InterfaceStatistics {
     /// `answerRate`: average fraction of measurements answered in time (should be close
     /// to 1); f32, offset 160.
     pub answer_rate: f32,
-    /// `latency`: average latency [s]; f32, offset 164.
+    /// `latency`: average latency \[s\]; f32, offset 164.
     pub latency: f32,
-    /// `jitter`: average jitter [s]; f32, offset 168.
+    /// `jitter`: average jitter \[s\]; f32, offset 168.
     pub jitter: f32,
     /// `missRate`: average fraction of missing answers; f32, offset 172.
     pub miss_rate: f32,
@@ -29,7 +29,7 @@ pub struct InterfaceStatistics {
 /// State of the FRI interface (40 bytes at offset 140).
 #[derive(Clone, Copy, PartialEq, Debug, Default)]
 pub struct InterfaceState {
-    /// `timestamp`: controller time [s]; f32, offset 140. An f32 in seconds loses
+    /// `timestamp`: controller time \[s\]; f32, offset 140. An f32 in seconds loses
     /// resolution quickly (about 8 ms near 10⁵ s): use the sequence counters and local
     /// clocks for timing.
     pub timestamp: f32,
@@ -37,10 +37,10 @@ pub struct InterfaceState {
     pub state: FriState,
     /// `quality`: communication quality; u16, offset 146.
     pub quality: Quality,
-    /// `desiredMsrSampleTime`: configured period of the measurement packets [s]; f32,
+    /// `desiredMsrSampleTime`: configured period of the measurement packets \[s\]; f32,
     /// offset 148 (the `friOpen` period).
     pub desired_msr_sample_time: f32,
-    /// `desiredCmdSampleTime`: configured period of the command packets [s]; f32,
+    /// `desiredCmdSampleTime`: configured period of the command packets \[s\]; f32,
     /// offset 152.
     pub desired_cmd_sample_time: f32,
     /// `safetyLimits`: configured safety limits (probably the factor given to `friStart`);
@@ -81,29 +81,29 @@ impl RobotState {
 /// `$stiffness.base`, `$stiffness.tool` and `$stiffness.taskframe` in the KRL program.
 #[derive(Clone, Copy, PartialEq, Debug, Default)]
 pub struct RobotData {
-    /// `msrJntPos`: measured joint angles [rad]; f32 ×7, offset 216 (KRL `$AXIS_ACT_MSR`).
+    /// `msrJntPos`: measured joint angles \[rad\]; f32 ×7, offset 216 (KRL `$AXIS_ACT_MSR`).
     pub msr_jnt_pos: [f32; NUM_JOINTS],
-    /// `msrCartPos`: measured TCP frame (translation [m]); f32 ×12, offset 244
+    /// `msrCartPos`: measured TCP frame (translation \[m\]); f32 ×12, offset 244
     /// (KRL `$POS_ACT_MSR`).
     pub msr_cart_pos: Frame,
     /// `cmdJntPos`: commanded joint angles before FRI, i.e. what the KRL interpolator
-    /// commands [rad]; f32 ×7, offset 292 (KRL `$AXIS_ACT_CMD`).
+    /// commands \[rad\]; f32 ×7, offset 292 (KRL `$AXIS_ACT_CMD`).
     pub cmd_jnt_pos: [f32; NUM_JOINTS],
-    /// `cmdJntPosFriOffset`: commanded joint offset due to FRI [rad]; f32 ×7, offset 320.
+    /// `cmdJntPosFriOffset`: commanded joint offset due to FRI \[rad\]; f32 ×7, offset 320.
     /// The setpoint in the controller is `cmd_jnt_pos + cmd_jnt_pos_fri_offset`, see
     /// [`mirror_jnt_pos`](Self::mirror_jnt_pos).
     pub cmd_jnt_pos_fri_offset: [f32; NUM_JOINTS],
-    /// `cmdCartPos`: commanded TCP frame before FRI (translation [m]); f32 ×12, offset 348
+    /// `cmdCartPos`: commanded TCP frame before FRI (translation \[m\]); f32 ×12, offset 348
     /// (KRL `$POS_ACT_CMD`).
     pub cmd_cart_pos: Frame,
     /// `cmdCartPosFriOffset`: commanded frame offset due to FRI; f32 ×12, offset 396.
     pub cmd_cart_pos_fri_offset: Frame,
-    /// `msrJntTrq`: measured joint torques [Nm]; f32 ×7, offset 444 (KRL `$TORQUE_AXIS_ACT`).
+    /// `msrJntTrq`: measured joint torques \[Nm\]; f32 ×7, offset 444 (KRL `$TORQUE_AXIS_ACT`).
     pub msr_jnt_trq: [f32; NUM_JOINTS],
-    /// `estExtJntTrq`: estimated external joint torques [Nm]; f32 ×7, offset 472
+    /// `estExtJntTrq`: estimated external joint torques \[Nm\]; f32 ×7, offset 472
     /// (KRL `$TORQUE_AXIS_EST`).
     pub est_ext_jnt_trq: [f32; NUM_JOINTS],
-    /// `estExtTcpFT`: estimated external TCP wrench, Fx Fy Fz [N] then Tz Ty Tx [Nm], in
+    /// `estExtTcpFT`: estimated external TCP wrench, Fx Fy Fz \[N\] then Tz Ty Tx \[Nm\], in
     /// the task frame; f32 ×6, offset 500 (KRL `$TORQUE_TCP_EST`).
     pub est_ext_tcp_ft: CartVector,
     /// `jacobian`: 6×7 row-major, rows x y z rz ry rx, in the task frame; f32 ×42,
@@ -111,7 +111,7 @@ pub struct RobotData {
     pub jacobian: Jacobian,
     /// `massMatrix`: 7×7 joint-space inertia, row-major [kg·m²]; f32 ×49, offset 692.
     pub mass_matrix: MassMatrix,
-    /// `gravity`: the gravity torque the controller compensates itself, per joint [Nm];
+    /// `gravity`: the gravity torque the controller compensates itself, per joint \[Nm\];
     /// f32 ×7, offset 888. (The vendor header calls its unit m/s², but it is a per-joint
     /// torque.)
     pub gravity: [f32; NUM_JOINTS],
@@ -119,7 +119,7 @@ pub struct RobotData {
 
 impl RobotData {
     /// The joint position to send while not commanding (monitor mode or drives off):
-    /// `cmd_jnt_pos + cmd_jnt_pos_fri_offset` [rad].
+    /// `cmd_jnt_pos + cmd_jnt_pos_fri_offset` \[rad\].
     ///
     /// The controller expects the remote to mirror its own setpoint so that the switch to
     /// command mode is smooth; sending anything else ends in an interpolation error.

@@ -42,23 +42,23 @@ pub mod krl {
 
 /// Fields of the measurement datagram after the KRL block.
 pub mod msr {
-    /// `intf.timestamp`, f32 [s].
+    /// `intf.timestamp`, f32 \[s\].
     pub const TIMESTAMP: usize = 140;
     /// `intf.state`, u16 FRI state.
     pub const STATE: usize = 144;
     /// `intf.quality`, u16 communication quality.
     pub const QUALITY: usize = 146;
-    /// `intf.desiredMsrSampleTime`, f32 [s].
+    /// `intf.desiredMsrSampleTime`, f32 \[s\].
     pub const DESIRED_MSR_SAMPLE_TIME: usize = 148;
-    /// `intf.desiredCmdSampleTime`, f32 [s].
+    /// `intf.desiredCmdSampleTime`, f32 \[s\].
     pub const DESIRED_CMD_SAMPLE_TIME: usize = 152;
     /// `intf.safetyLimits`, f32.
     pub const SAFETY_LIMITS: usize = 156;
     /// `intf.stat.answerRate`, f32.
     pub const ANSWER_RATE: usize = 160;
-    /// `intf.stat.latency`, f32 [s].
+    /// `intf.stat.latency`, f32 \[s\].
     pub const LATENCY: usize = 164;
-    /// `intf.stat.jitter`, f32 [s].
+    /// `intf.stat.jitter`, f32 \[s\].
     pub const JITTER: usize = 168;
     /// `intf.stat.missRate`, f32.
     pub const MISS_RATE: usize = 172;
@@ -74,21 +74,21 @@ pub mod msr {
     pub const WARNING: usize = 186;
     /// `robot.temperature[7]`, f32 ×7.
     pub const TEMPERATURE: usize = 188;
-    /// `data.msrJntPos[7]`, f32 ×7 [rad].
+    /// `data.msrJntPos[7]`, f32 ×7 \[rad\].
     pub const MSR_JNT_POS: usize = 216;
     /// `data.msrCartPos[12]`, f32 ×12 frame.
     pub const MSR_CART_POS: usize = 244;
-    /// `data.cmdJntPos[7]`, f32 ×7 [rad].
+    /// `data.cmdJntPos[7]`, f32 ×7 \[rad\].
     pub const CMD_JNT_POS: usize = 292;
-    /// `data.cmdJntPosFriOffset[7]`, f32 ×7 [rad].
+    /// `data.cmdJntPosFriOffset[7]`, f32 ×7 \[rad\].
     pub const CMD_JNT_POS_FRI_OFFSET: usize = 320;
     /// `data.cmdCartPos[12]`, f32 ×12 frame.
     pub const CMD_CART_POS: usize = 348;
     /// `data.cmdCartPosFriOffset[12]`, f32 ×12 frame.
     pub const CMD_CART_POS_FRI_OFFSET: usize = 396;
-    /// `data.msrJntTrq[7]`, f32 ×7 [Nm].
+    /// `data.msrJntTrq[7]`, f32 ×7 \[Nm\].
     pub const MSR_JNT_TRQ: usize = 444;
-    /// `data.estExtJntTrq[7]`, f32 ×7 [Nm].
+    /// `data.estExtJntTrq[7]`, f32 ×7 \[Nm\].
     pub const EST_EXT_JNT_TRQ: usize = 472;
     /// `data.estExtTcpFT[6]`, f32 ×6 [N, Nm].
     pub const EST_EXT_TCP_FT: usize = 500;
@@ -96,7 +96,7 @@ pub mod msr {
     pub const JACOBIAN: usize = 524;
     /// `data.massMatrix[49]`, f32 ×49, 7×7 row-major.
     pub const MASS_MATRIX: usize = 692;
-    /// `data.gravity[7]`, f32 ×7 [Nm].
+    /// `data.gravity[7]`, f32 ×7 \[Nm\].
     pub const GRAVITY: usize = 888;
 }
 
@@ -104,11 +104,11 @@ pub mod msr {
 pub mod cmd {
     /// `cmd.cmdFlags`, u32 bit set.
     pub const CMD_FLAGS: usize = 140;
-    /// `cmd.jntPos[7]`, f32 ×7 [rad].
+    /// `cmd.jntPos[7]`, f32 ×7 \[rad\].
     pub const JNT_POS: usize = 144;
     /// `cmd.cartPos[12]`, f32 ×12 frame.
     pub const CART_POS: usize = 172;
-    /// `cmd.addJntTrq[7]`, f32 ×7 [Nm].
+    /// `cmd.addJntTrq[7]`, f32 ×7 \[Nm\].
     pub const ADD_JNT_TRQ: usize = 220;
     /// `cmd.addTcpFT[6]`, f32 ×6 [N, Nm].
     pub const ADD_TCP_FT: usize = 248;
