@@ -1,2 +1,268 @@
-//! The `lwrd` command line.
-fn main() {}
+//! The `lwrd` command line: parses arguments and hands each subcommand to the library.
+
+use clap::{Args, Parser, Subcommand};
+use lwrd::model::{Armature, FrameId, Model, ModelConfig, ModelEvaluation, ModelInfo};
+use nalgebra::SVector;
+use std::error::Error;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+type Result<T> = std::result::Result<T, Box<dyn Error>>;
+
+/// Hard-real-time torque control for the KUKA LWR IV+ over FRI.
+#[derive(Debug, Parser)]
+#[command(name = "lwrd", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Show what runs so far, with no arguments: the LWR model at the paper's start pose
+    /// packed into an FRI measurement datagram as the KRC would send it, decoded again,
+    /// and the daemon's answer in monitor mode.
+    Demo {
+        /// The model to use.
+        #[arg(long, default_value = "config/model-lwr.toml")]
+        config: PathBuf,
+    },
+    /// Inspect and evaluate robot models.
+    Model {
+        #[command(subcommand)]
+        command: ModelCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum ModelCommand {
+    /// Joints, limits, masses and frames of a model.
+    Info {
+        /// A URDF file (or use --config).
+        urdf: Option<PathBuf>,
+        #[command(flatten)]
+        source: ModelSource,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// M, C, g, the RNEA torque, a frame's pose, Jacobian and J̇ at one state, as JSON.
+    Eval {
+        /// A URDF file (or use --config).
+        #[arg(long)]
+        urdf: Option<PathBuf>,
+        #[command(flatten)]
+        source: ModelSource,
+        /// Joint positions [rad or m], comma separated.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            required = true
+        )]
+        q: Vec<f64>,
+        /// Joint velocities [rad/s or m/s] (default zero).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        dq: Vec<f64>,
+        /// Joint accelerations [rad/s² or m/s²] for the RNEA torque (default zero).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        ddq: Vec<f64>,
+        /// The frame whose pose and Jacobian to print.
+        #[arg(long, default_value = "tcp")]
+        frame: String,
+        /// Indent the JSON (default: one line, for scripts and `jq`).
+        #[arg(long)]
+        pretty: bool,
+    },
+}
+
+/// Where the model comes from and what to change in it.
+#[derive(Debug, Args)]
+struct ModelSource {
+    /// A model configuration file with a [model] table (URDF, gravity, armature, payload).
+    #[arg(long, conflicts_with = "urdf")]
+    config: Option<PathBuf>,
+    /// Gravity [m/s²] in the base frame, `x,y,z` (default 0,0,-9.81 or the config's).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
+    gravity: Option<Vec<f64>>,
+    /// Armature [kg·m²]: one value for all joints or one per joint (default 0 or the config's).
+    #[arg(long, value_delimiter = ',', num_args = 1)]
+    armature: Option<Vec<f64>>,
+}
+
+impl ModelSource {
+    fn config(&self, urdf: Option<PathBuf>) -> Result<ModelConfig> {
+        let mut config = match (&self.config, urdf) {
+            (Some(path), _) => ModelConfig::load(path)?,
+            (None, Some(urdf)) => ModelConfig::from_toml_str(&format!(
+                "[model]\nurdf = {}",
+                toml::Value::String(urdf.display().to_string())
+            ))?,
+            (None, None) => return Err("give a URDF file or --config FILE".into()),
+        };
+        if let Some(g) = &self.gravity {
+            config.gravity = g
+                .as_slice()
+                .try_into()
+                .map_err(|_| format!("--gravity needs 3 values x,y,z, got {}", g.len()))?;
+        }
+        if let Some(a) = &self.armature {
+            config.armature = if a.len() == 1 {
+                Armature::Uniform(a[0])
+            } else {
+                Armature::PerJoint(a.clone())
+            };
+        }
+        Ok(config)
+    }
+}
+
+/// A command that needs the model's size at compile time; [`dispatch`] picks it at run time.
+trait WithModel {
+    fn run<const N: usize>(self, model: Model<N>) -> Result<()>;
+}
+
+/// Loads the model of `config` with its number of joints and runs `command` on it.
+fn dispatch(config: &ModelConfig, command: impl WithModel) -> Result<()> {
+    match lwrd::model::count_dof(&config.urdf)? {
+        6 => command.run(config.build::<6>()?),
+        7 => command.run(config.build::<7>()?),
+        n => Err(format!(
+            "{} has {n} moving joints; this build supports 6 (planar6) and 7 (LWR)",
+            config.urdf.display()
+        )
+        .into()),
+    }
+}
+
+struct Info {
+    json: bool,
+}
+
+impl WithModel for Info {
+    fn run<const N: usize>(self, model: Model<N>) -> Result<()> {
+        let info = ModelInfo::new(&model);
+        if self.json {
+            println!("{}", serde_json::to_string_pretty(&info)?);
+            return Ok(());
+        }
+        let [gx, gy, gz] = info.gravity;
+        println!(
+            "{}: {} moving joints, moving mass {:.4} kg, gravity ({gx}, {gy}, {gz}) m/s²",
+            info.robot, info.dof, info.total_mass
+        );
+        println!(
+            "{:>2}  {:<18} {:<9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9}",
+            "#", "joint", "kind", "lower", "upper", "velocity", "effort", "armature", "body [kg]"
+        );
+        let limit = |x: Option<f64>| x.map_or("-".to_owned(), |v| format!("{v:.4}"));
+        for (k, j) in info.joints.iter().enumerate() {
+            println!(
+                "{:>2}  {:<18} {:<9} {:>9} {:>9} {:>9.4} {:>8.1} {:>8.4} {:>9.4}",
+                k + 1,
+                j.name,
+                j.kind,
+                limit(j.position[0]),
+                limit(j.position[1]),
+                j.velocity,
+                j.effort,
+                j.armature,
+                j.body_mass
+            );
+        }
+        println!(
+            "units: rad, rad/s, N·m for revolute joints; m, m/s, N for prismatic; kg·m² armature"
+        );
+        let frames: Vec<String> = info
+            .frames
+            .iter()
+            .map(|(f, b)| format!("{f} (on {})", b.as_deref().unwrap_or("base")))
+            .collect();
+        println!("frames: {}", frames.join(", "));
+        Ok(())
+    }
+}
+
+struct Eval {
+    q: Vec<f64>,
+    dq: Vec<f64>,
+    ddq: Vec<f64>,
+    frame: String,
+    pretty: bool,
+}
+
+fn joint_vector<const N: usize>(name: &str, values: &[f64]) -> Result<SVector<f64, N>> {
+    match values.len() {
+        0 => Ok(SVector::zeros()),
+        n if n == N => Ok(SVector::from_column_slice(values)),
+        n => Err(format!("--{name} has {n} values, the model has {N} joints").into()),
+    }
+}
+
+impl WithModel for Eval {
+    fn run<const N: usize>(self, model: Model<N>) -> Result<()> {
+        let q = joint_vector::<N>("q", &self.q)?;
+        let dq = joint_vector::<N>("dq", &self.dq)?;
+        let ddq = joint_vector::<N>("ddq", &self.ddq)?;
+        for (name, v) in [("q", &q), ("dq", &dq), ("ddq", &ddq)] {
+            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+                return Err(format!("--{name}[{k}] is {}, not a finite number", v[k]).into());
+            }
+        }
+        let frame: FrameId = model.frame_id(&self.frame)?;
+        let evaluation = ModelEvaluation::new(&model, &q, &dq, &ddq, frame);
+        let json = if self.pretty {
+            serde_json::to_string_pretty(&evaluation)?
+        } else {
+            serde_json::to_string(&evaluation)?
+        };
+        println!("{json}");
+        Ok(())
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Demo { config } => lwrd::demo::run(&ModelConfig::load(&config)?),
+        Command::Model {
+            command: ModelCommand::Info { urdf, source, json },
+        } => dispatch(&source.config(urdf)?, Info { json }),
+        Command::Model {
+            command:
+                ModelCommand::Eval {
+                    urdf,
+                    source,
+                    q,
+                    dq,
+                    ddq,
+                    frame,
+                    pretty,
+                },
+        } => dispatch(
+            &source.config(urdf)?,
+            Eval {
+                q,
+                dq,
+                ddq,
+                frame,
+                pretty,
+            },
+        ),
+    }
+}
+
+fn main() -> ExitCode {
+    // A closed pipe (`lwrd model eval … | head`) ends the program quietly, as in other tools.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("lwrd: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

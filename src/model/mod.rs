@@ -31,12 +31,14 @@
 mod config;
 mod dynamics;
 mod kinematics;
+mod report;
 mod spatial;
 mod sweep;
 mod urdf;
 
 pub use config::{Armature, ModelConfig, PayloadConfig};
 pub use kinematics::Kinematics;
+pub use report::{FrameEvaluation, JointInfo, ModelEvaluation, ModelInfo};
 pub use spatial::{CoriolisOperator, Force, Motion, Real, SpatialInertia};
 pub use sweep::{FrameKinematics, Workspace};
 pub use urdf::count_dof;
