@@ -1,0 +1,148 @@
+//! The `lwrd model` and `lwrd demo` commands as a user runs them: the JSON of `model eval`
+//! carries the library's numbers, errors name what was wrong, the demo's round trip holds.
+
+mod common;
+
+use nalgebra::SVector;
+use std::process::Command;
+
+fn lwrd(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_lwrd"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("lwrd runs")
+}
+
+#[test]
+fn model_eval_prints_the_library_terms_as_json() {
+    let out = lwrd(&[
+        "model",
+        "eval",
+        "--config",
+        "config/model-lwr.toml",
+        "--q",
+        "-0.7,-0.554,0.22,1.45,-0.24,-1.1,0.4",
+        "--dq",
+        "0.3,-0.2,0.5,0.1,-0.4,0.6,0.2",
+        "--ddq",
+        "1,0,0,0,0,0,-1",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("valid JSON");
+    let mut model = common::lwr();
+    model.set_armature([0.01; 7]).unwrap();
+    let q = SVector::from(common::Q0);
+    let dq = SVector::from([0.3, -0.2, 0.5, 0.1, -0.4, 0.6, 0.2]);
+    let ddq = SVector::from([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]);
+    let m = model.mass_matrix(&q);
+    let c = model.coriolis_matrix(&q, &dq);
+    let tau = model.rnea(&q, &dq, &ddq);
+    // The CLI computes through the fused sweep, the test through the single algorithms.
+    let same =
+        |a: &serde_json::Value, b: f64| (a.as_f64().unwrap() - b).abs() <= 1e-14 * (1.0 + b.abs());
+    let g = model.gravity_torque(&q);
+    for i in 0..7 {
+        assert!(same(&json["gravity"][i], g[i]));
+        assert!(same(&json["rnea"][i], tau[i]));
+        for j in 0..7 {
+            // Row-major nested arrays.
+            assert!(same(&json["mass_matrix"][i][j], m[(i, j)]), "M[{i}][{j}]");
+            assert!(same(&json["coriolis"][i][j], c[(i, j)]), "C[{i}][{j}]");
+        }
+    }
+    let frame = &json["frame"];
+    assert_eq!(frame["name"], "tcp");
+    assert_eq!(frame["jacobian"].as_array().unwrap().len(), 6);
+    assert_eq!(frame["jacobian_dot"][0].as_array().unwrap().len(), 7);
+    let x = frame["position"][0].as_f64().unwrap();
+    assert!((x - 0.48029).abs() < 1e-5, "tcp x {x}");
+}
+
+#[test]
+fn model_eval_errors_name_the_argument() {
+    let out = lwrd(&[
+        "model",
+        "eval",
+        "--urdf",
+        "models/kuka_lwr4plus.urdf",
+        "--q",
+        "1,2",
+    ]);
+    assert!(!out.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr).trim(),
+        "lwrd: --q has 2 values, the model has 7 joints"
+    );
+    let out = lwrd(&[
+        "model",
+        "eval",
+        "--urdf",
+        "models/planar6.urdf",
+        "--q",
+        "0,0,0,0,0,0",
+        "--frame",
+        "hand",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.starts_with("lwrd: no frame named 'hand' (frames: planar6_base,"),
+        "{err}"
+    );
+    let out = lwrd(&["model", "info", "models/missing.urdf"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.starts_with("lwrd: cannot read URDF models/missing.urdf: "),
+        "{err}"
+    );
+}
+
+#[test]
+fn model_info_lists_joints_and_mass() {
+    let out = lwrd(&[
+        "model",
+        "info",
+        "--config",
+        "config/model-planar6.toml",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["dof"], 6);
+    assert_eq!(json["total_mass"].as_f64().unwrap(), 6.0);
+    assert_eq!(json["gravity"][1].as_f64().unwrap(), -9.81);
+    assert_eq!(json["joints"][0]["kind"], "prismatic");
+    let out = lwrd(&["model", "info", "models/kuka_lwr4plus.urdf"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.starts_with("kuka_lwr4plus: 7 moving joints, moving mass 17.2915 kg"),
+        "{text}"
+    );
+}
+
+#[test]
+fn demo_round_trips_a_model_filled_exchange() {
+    let out = lwrd(&["demo"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("round trips: measurement ok, command ok"),
+        "{text}"
+    );
+    assert!(
+        text.contains("gravity       [N·m]     0.0000   29.3945    1.6817  -11.8494"),
+        "{text}"
+    );
+}
