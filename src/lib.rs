@@ -1,10 +1,12 @@
 //! lwrd: hard-real-time torque control for the KUKA LWR IV+ over FRI 1.x.
 //!
 //! - [`model`]: URDF to a fixed-size serial-chain model; kinematics and dynamics.
+//! - [`control`]: task hierarchies and the hierarchical impedance tracking law.
 //! - [`demo`]: `lwrd demo`, what runs so far, without hardware.
 //!
 //! The FRI datagrams live in the workspace crate [`fri_protocol`].
 
+pub mod control;
 pub mod demo;
 pub mod model;
 

@@ -1,0 +1,507 @@
+//! A task hierarchy: levels, their tasks and gains, read from TOML and validated against the
+//! model before anything runs.
+//!
+//! ```toml
+//! model = "model-lwr.toml"     # the [model] file, relative to this one (optional here)
+//!
+//! [[level]]
+//! name = "tcp translation"     # optional, for diagnostics
+//! task = "translation"         # translation | orientation | planar-orientation | joints
+//! frame = "tcp"
+//! axes = "xyz"                 # translation only; any subset in any order, default "xyz"
+//! stiffness = 1500.0           # N/m: a scalar (isotropic), a list (diagonal) or a matrix
+//! damping_ratio = 0.7          # or `damping = …` (N·s/m: scalar, list or matrix)
+//!
+//! [[level]]
+//! task = "joints"
+//! joints = ["lwr_a1_joint"]    # names, or 1-based joint numbers as in the paper
+//! stiffness = 300.0
+//! damping = 30.0
+//! ```
+//!
+//! Checks: the task dimensions add up to the number of joints (Σ m_i = n, the paper's
+//! Assumption 1); frames and joints exist; no joint appears twice; stiffness and damping are
+//! finite, symmetric and positive definite and have the level's size; a damping ratio is
+//! positive and given for levels of at most three dimensions. Every error names the key and
+//! the value.
+
+use super::ControlError;
+use super::task::Task;
+use crate::model::{FrameId, Model};
+use nalgebra::{DMatrix, Matrix3, SMatrix, Vector3};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// A gain as written in the file: one value for every axis, a diagonal, or a full matrix.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum GainConfig {
+    /// `k · I`.
+    Scalar(f64),
+    /// `diag(k_1, …, k_m)`.
+    Diagonal(Vec<f64>),
+    /// A full `m × m` matrix, row by row.
+    Matrix(Vec<Vec<f64>>),
+}
+
+/// A joint by name or by 1-based number.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum JointRef {
+    /// The URDF joint name.
+    Name(String),
+    /// 1-based joint number, base outwards (the paper's "joint 1").
+    Number(i64),
+}
+
+/// One `[[level]]` table.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LevelConfig {
+    /// A label for diagnostics; default `"level i"`.
+    pub name: Option<String>,
+    /// `translation`, `orientation`, `planar-orientation` or `joints`.
+    pub task: String,
+    /// The frame of a Cartesian task.
+    pub frame: Option<String>,
+    /// Base axes of a translation task, e.g. `"xy"`.
+    pub axes: Option<String>,
+    /// The joints of a joint task.
+    pub joints: Option<Vec<JointRef>>,
+    /// Stiffness `K_i` [N/m, N·m/rad].
+    pub stiffness: GainConfig,
+    /// Damping `D_i` [N·s/m, N·m·s/rad], constant.
+    pub damping: Option<GainConfig>,
+    /// Damping ratio `ξ`, for the factorisation design recomputed every cycle.
+    pub damping_ratio: Option<GainConfig>,
+}
+
+/// A hierarchy file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HierarchyConfig {
+    /// The model configuration file, relative to the hierarchy file.
+    pub model: Option<PathBuf>,
+    /// The levels, highest priority first.
+    pub level: Vec<LevelConfig>,
+}
+
+impl HierarchyConfig {
+    /// Reads a hierarchy file; `model` is made absolute against the file's folder.
+    ///
+    /// # Errors
+    /// [`ControlError::Config`] naming the file and the parser's complaint (with the key).
+    pub fn load(path: &Path) -> Result<Self, ControlError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ControlError::Config {
+            key: "hierarchy".into(),
+            value: path.display().to_string(),
+            reason: format!("cannot read: {e}"),
+        })?;
+        let mut config = Self::from_toml_str(&text).map_err(|e| match e {
+            ControlError::Config { key, reason, .. } => ControlError::Config {
+                key,
+                value: path.display().to_string(),
+                reason,
+            },
+            other => other,
+        })?;
+        if let Some(model) = config.model.as_ref().filter(|m| m.is_relative()) {
+            config.model = Some(path.parent().unwrap_or(Path::new(".")).join(model));
+        }
+        Ok(config)
+    }
+
+    /// Parses a hierarchy document.
+    ///
+    /// # Errors
+    /// [`ControlError::Config`] with the parser's message.
+    pub fn from_toml_str(text: &str) -> Result<Self, ControlError> {
+        toml::from_str(text).map_err(|e| ControlError::Config {
+            key: "hierarchy".into(),
+            value: "<toml>".into(),
+            reason: e.message().trim().to_owned(),
+        })
+    }
+}
+
+/// How a level's damping is made.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Damping {
+    /// A constant matrix (in the hierarchy's block-diagonal damping matrix).
+    Constant,
+    /// `D_i = Λ_i^{1/2} Ξ K_i^{1/2} + K_i^{1/2} Ξ Λ_i^{1/2}` every cycle (levels of ≤ 3
+    /// dimensions): `K_i^{1/2}` and `Ξ = diag(ξ)` kept padded to 3×3.
+    Ratio {
+        /// `K_i^{1/2}`, top-left `m × m` used.
+        sqrt_stiffness: Matrix3<f64>,
+        /// `ξ` per axis.
+        ratio: Vector3<f64>,
+    },
+}
+
+/// One level of a [`Hierarchy`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Level {
+    /// Label.
+    pub name: String,
+    /// What it controls.
+    pub task: Task,
+    /// First row of this level in the stacked task vectors.
+    pub offset: usize,
+    /// Its damping design.
+    pub damping: Damping,
+}
+
+impl Level {
+    /// Task dimension `m_i`.
+    pub fn dim(&self) -> usize {
+        self.task.dim()
+    }
+}
+
+/// A validated task hierarchy for a robot with `N` joints: `Σ m_i = N`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hierarchy<const N: usize> {
+    levels: Vec<Level>,
+    level_of: [usize; N],
+    stiffness: SMatrix<f64, N, N>,
+    damping: SMatrix<f64, N, N>,
+    frame: Option<FrameId>,
+}
+
+/// The usual symmetric-positive-definite check for a gain, with the key in the error.
+fn spd(key: &str, m: &DMatrix<f64>) -> Result<(), ControlError> {
+    if m.iter().any(|x| !x.is_finite()) {
+        return Err(ControlError::Config {
+            key: key.into(),
+            value: format!("{:?}", m.as_slice()),
+            reason: "every entry must be finite".into(),
+        });
+    }
+    let asym = (m - m.transpose()).abs().max();
+    if asym > 1e-12 * (1.0 + m.abs().max()) {
+        return Err(ControlError::Config {
+            key: key.into(),
+            value: format!("{m}").replace('\n', " "),
+            reason: format!("must be symmetric (largest |K − Kᵀ| entry {asym:e})"),
+        });
+    }
+    let min = m.clone().symmetric_eigen().eigenvalues.min();
+    if min <= 0.0 {
+        return Err(ControlError::Config {
+            key: key.into(),
+            value: format!("{m}").replace('\n', " "),
+            reason: format!("must be positive definite (smallest eigenvalue {min:e})"),
+        });
+    }
+    Ok(())
+}
+
+fn gain_matrix(key: &str, gain: &GainConfig, dim: usize) -> Result<DMatrix<f64>, ControlError> {
+    let shape = |got: String| ControlError::Config {
+        key: key.into(),
+        value: got,
+        reason: format!("needs a scalar, {dim} values or a {dim}×{dim} matrix for this level"),
+    };
+    let m = match gain {
+        GainConfig::Scalar(k) => DMatrix::from_diagonal_element(dim, dim, *k),
+        GainConfig::Diagonal(v) if v.len() == dim => DMatrix::from_diagonal(&v.clone().into()),
+        GainConfig::Diagonal(v) => return Err(shape(format!("{v:?}"))),
+        GainConfig::Matrix(rows) => {
+            if rows.len() != dim || rows.iter().any(|r| r.len() != dim) {
+                return Err(shape(format!("{rows:?}")));
+            }
+            DMatrix::from_fn(dim, dim, |i, j| rows[i][j])
+        }
+    };
+    spd(key, &m)?;
+    Ok(m)
+}
+
+fn bad(key: String, value: impl std::fmt::Debug, reason: &str) -> ControlError {
+    ControlError::Config {
+        key,
+        value: format!("{value:?}"),
+        reason: reason.into(),
+    }
+}
+
+impl<const N: usize> Hierarchy<N> {
+    /// Builds and validates a hierarchy for `model`.
+    ///
+    /// # Errors
+    /// [`ControlError::Config`] naming `level[i].key` and the value, or
+    /// [`ControlError::DimensionMismatch`] when `Σ m_i ≠ N`.
+    pub fn new(config: &HierarchyConfig, model: &Model<N>) -> Result<Self, ControlError> {
+        let mut levels = Vec::with_capacity(config.level.len());
+        let mut stiffness = SMatrix::<f64, N, N>::zeros();
+        let mut damping = SMatrix::<f64, N, N>::zeros();
+        let mut level_of = [0usize; N];
+        let mut offset = 0;
+        let mut frame: Option<FrameId> = None;
+        let mut used_joints: Vec<usize> = Vec::new();
+        let mut dims = Vec::new();
+        if config.level.is_empty() {
+            return Err(bad(
+                "level".into(),
+                "[]",
+                "a hierarchy needs at least one level",
+            ));
+        }
+        for (i, lc) in config.level.iter().enumerate() {
+            let key = |k: &str| format!("level[{}].{k}", i + 1);
+            let only = |present: bool, k: &str| {
+                if present {
+                    Err(bad(
+                        key(k),
+                        &lc.task,
+                        &format!("'{k}' does not apply to a {} task", lc.task),
+                    ))
+                } else {
+                    Ok(())
+                }
+            };
+            let frame_of = || -> Result<FrameId, ControlError> {
+                let name = lc
+                    .frame
+                    .as_ref()
+                    .ok_or_else(|| bad(key("frame"), &lc.task, "a Cartesian task needs a frame"))?;
+                model
+                    .frame_id(name)
+                    .map_err(|e| bad(key("frame"), name, &e.to_string()))
+            };
+            let task = match lc.task.as_str() {
+                "translation" => {
+                    only(lc.joints.is_some(), "joints")?;
+                    let axes_text = lc.axes.clone().unwrap_or_else(|| "xyz".into());
+                    let mut axes = Vec::new();
+                    for c in axes_text.chars() {
+                        let axis = match c {
+                            'x' => 0,
+                            'y' => 1,
+                            'z' => 2,
+                            _ => {
+                                return Err(bad(
+                                    key("axes"),
+                                    &axes_text,
+                                    "use the letters x, y, z",
+                                ));
+                            }
+                        };
+                        if axes.contains(&axis) {
+                            return Err(bad(key("axes"), &axes_text, "an axis appears twice"));
+                        }
+                        axes.push(axis);
+                    }
+                    if axes.is_empty() {
+                        return Err(bad(key("axes"), &axes_text, "name at least one axis"));
+                    }
+                    Task::Translation {
+                        frame: frame_of()?,
+                        axes,
+                    }
+                }
+                "orientation" | "planar-orientation" => {
+                    only(lc.joints.is_some(), "joints")?;
+                    only(lc.axes.is_some(), "axes")?;
+                    let f = frame_of()?;
+                    if lc.task == "orientation" {
+                        Task::Orientation { frame: f }
+                    } else {
+                        Task::PlanarOrientation { frame: f }
+                    }
+                }
+                "joints" => {
+                    only(lc.frame.is_some(), "frame")?;
+                    only(lc.axes.is_some(), "axes")?;
+                    let refs = lc.joints.as_ref().ok_or_else(|| {
+                        bad(
+                            key("joints"),
+                            &lc.task,
+                            "a joint task needs a list of joints",
+                        )
+                    })?;
+                    if refs.is_empty() {
+                        return Err(bad(key("joints"), refs, "name at least one joint"));
+                    }
+                    let mut joints = Vec::new();
+                    for r in refs {
+                        let k = match r {
+                            JointRef::Name(n) => model
+                                .joints()
+                                .iter()
+                                .position(|j| &j.name == n)
+                                .ok_or_else(|| {
+                                let known: Vec<&str> =
+                                    model.joints().iter().map(|j| j.name.as_str()).collect();
+                                bad(
+                                    key("joints"),
+                                    n,
+                                    &format!("no such joint (joints: {})", known.join(", ")),
+                                )
+                            })?,
+                            JointRef::Number(n) if (1..=N as i64).contains(n) => (*n - 1) as usize,
+                            JointRef::Number(n) => {
+                                return Err(bad(
+                                    key("joints"),
+                                    n,
+                                    &format!("joint numbers run from 1 to {N}"),
+                                ));
+                            }
+                        };
+                        if used_joints.contains(&k) {
+                            return Err(bad(
+                                key("joints"),
+                                &model.joints()[k].name,
+                                "this joint is already a task: it would make the augmented Jacobian singular",
+                            ));
+                        }
+                        used_joints.push(k);
+                        joints.push(k);
+                    }
+                    Task::Joints { joints }
+                }
+                other => {
+                    return Err(bad(
+                        key("task"),
+                        other,
+                        "use translation, orientation, planar-orientation or joints",
+                    ));
+                }
+            };
+            if let Some(f) = task.frame() {
+                if frame.is_some_and(|g| g != f) {
+                    return Err(bad(
+                        key("frame"),
+                        &lc.frame,
+                        "all Cartesian tasks of a hierarchy must use one frame (this build computes one frame's Jacobian per cycle)",
+                    ));
+                }
+                frame = Some(f);
+            }
+            let m = task.dim();
+            dims.push(m.to_string());
+            if offset + m > N {
+                offset += m;
+                continue; // reported below with the full sum
+            }
+            let k = gain_matrix(&key("stiffness"), &lc.stiffness, m)?;
+            stiffness.view_mut((offset, offset), (m, m)).copy_from(&k);
+            let damping_design = match (&lc.damping, &lc.damping_ratio) {
+                (Some(d), None) => {
+                    let d = gain_matrix(&key("damping"), d, m)?;
+                    damping.view_mut((offset, offset), (m, m)).copy_from(&d);
+                    Damping::Constant
+                }
+                (None, Some(ratio)) => {
+                    if m > 3 {
+                        return Err(bad(
+                            key("damping_ratio"),
+                            &lc.damping_ratio,
+                            "a damping ratio is supported for levels of at most 3 dimensions; give a damping matrix",
+                        ));
+                    }
+                    let xi = gain_matrix(&key("damping_ratio"), ratio, m)?;
+                    if (0..m).any(|r| (0..m).any(|c| r != c && xi[(r, c)] != 0.0)) {
+                        return Err(bad(
+                            key("damping_ratio"),
+                            ratio,
+                            "a damping ratio is a scalar or one value per axis",
+                        ));
+                    }
+                    let eig = k.clone().symmetric_eigen();
+                    let sqrt_k = &eig.eigenvectors
+                        * DMatrix::from_diagonal(&eig.eigenvalues.map(f64::sqrt))
+                        * eig.eigenvectors.transpose();
+                    let mut sqrt_stiffness = Matrix3::zeros();
+                    sqrt_stiffness.view_mut((0, 0), (m, m)).copy_from(&sqrt_k);
+                    let mut ratio = Vector3::zeros();
+                    for r in 0..m {
+                        ratio[r] = xi[(r, r)];
+                    }
+                    Damping::Ratio {
+                        sqrt_stiffness,
+                        ratio,
+                    }
+                }
+                (Some(_), Some(_)) => {
+                    return Err(bad(
+                        key("damping"),
+                        &lc.damping,
+                        "give either damping or damping_ratio, not both",
+                    ));
+                }
+                (None, None) => {
+                    return Err(bad(
+                        key("damping"),
+                        &lc.task,
+                        "give damping or damping_ratio",
+                    ));
+                }
+            };
+            for r in offset..offset + m {
+                level_of[r] = i;
+            }
+            levels.push(Level {
+                name: lc
+                    .name
+                    .clone()
+                    .unwrap_or_else(|| format!("level {}", i + 1)),
+                task,
+                offset,
+                damping: damping_design,
+            });
+            offset += m;
+        }
+        if offset != N {
+            return Err(ControlError::DimensionMismatch {
+                sum: offset,
+                dof: N,
+                dims: dims.join(" + "),
+            });
+        }
+        Ok(Self {
+            levels,
+            level_of,
+            stiffness,
+            damping,
+            frame,
+        })
+    }
+
+    /// The levels, highest priority first.
+    pub fn levels(&self) -> &[Level] {
+        &self.levels
+    }
+
+    /// The level each stacked task row belongs to.
+    pub fn level_of(&self) -> &[usize; N] {
+        &self.level_of
+    }
+
+    /// The block-diagonal stiffness `K = diag(K_1, …, K_r)`.
+    pub fn stiffness(&self) -> &SMatrix<f64, N, N> {
+        &self.stiffness
+    }
+
+    /// The block-diagonal constant damping (zero blocks for damping-ratio levels).
+    pub fn constant_damping(&self) -> &SMatrix<f64, N, N> {
+        &self.damping
+    }
+
+    /// The one frame the Cartesian tasks use, if any.
+    pub fn frame(&self) -> Option<FrameId> {
+        self.frame
+    }
+
+    /// Zeroes every entry outside the diagonal blocks.
+    pub(crate) fn keep_block_diagonal(&self, m: &mut SMatrix<f64, N, N>) {
+        for j in 0..N {
+            for i in 0..N {
+                if self.level_of[i] != self.level_of[j] {
+                    m[(i, j)] = 0.0;
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,349 @@
+//! The control step: the hierarchical impedance tracking law (25)–(33) of Dietrich & Ott and
+//! its baseline, feedback linearisation (60), behind one interface.
+//!
+//! Hierarchical law, with `v = B ẋ`, stacked over the levels (`control-law.md` §5):
+//!
+//! ```text
+//! τ   = g + τ_μ + J̄ᵀ F
+//! τ_μ = J̄ᵀ (μ − blockdiag μ) v                                   (26), power-conserving
+//! F   = Λ (B ẍ_des + Ḃ ẋ_des) + blockdiag(μ) B ẋ_des − D (ẋ − ẋ_des) − K x̃ − F_ext   (32)
+//! ```
+//!
+//! The `B`, `Ḃ` parts below the diagonal are the γ terms (29)–(31) (the desired motion of
+//! the higher levels); without γ, `F = Λ ẍ_des + blockdiag(μ) ẋ_des − D ẋ̃ − K x̃ − F_ext`.
+//! `F_ext = 0` in case 1 and `(E − I) F_ẋ^ext` in case 2 of (33), `F_ẋ^ext = A⁻ᵀ τ_ext`.
+//!
+//! Feedback linearisation gives every level `Λ_des ẍ̃ + D ẋ̃ + K x̃ = F_ẋ^ext` with
+//! `Λ_des = I` (the paper's choice): `ẍ_cmd = ẍ_des + Λ_des⁻¹ (−D ẋ̃ − K x̃ + ρ F_ẋ^ext)`,
+//! `τ = M A⁻¹ (ẍ_cmd − Ȧ q̇) + C q̇ + g − ρ τ_ext` with the feedback gain `ρ` of the
+//! measured external torque (1, 0.95 or 0 in the paper). With the same model this equals the
+//! decoupled-coordinates form `g + J̄ᵀ (Λ v̇_cmd + μ v)`.
+
+use super::decoupling::Decoupling;
+use super::hierarchy::{Damping, Hierarchy};
+use crate::model::{Model, Workspace};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion};
+
+/// Which control law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Law {
+    /// The hierarchical impedance tracking law (25)–(33).
+    Hierarchical {
+        /// Feed the higher levels' desired motion forward (the γ terms); `false` for the
+        /// paper's Fig. 19 comparison.
+        gamma: bool,
+        /// Case 2 of (33): compensate the external forces of the lower levels (needs
+        /// `τ_ext`); `false` is case 1.
+        compensate_external: bool,
+    },
+    /// Feedback linearisation (60) with `Λ_des = I` and a feedback gain on `τ_ext`.
+    FeedbackLinearisation {
+        /// `ρ`: 1 (full), 0.95 (the paper's 5 % error) or 0 (none).
+        external_feedback: f64,
+    },
+}
+
+impl Default for Law {
+    fn default() -> Self {
+        Law::Hierarchical {
+            gamma: true,
+            compensate_external: false,
+        }
+    }
+}
+
+/// The desired trajectory of every level at one instant, stacked like the task rows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Desired<const N: usize> {
+    /// Desired coordinates `x_des` (translation [m], planar angle [rad], joints [rad or m]);
+    /// an orientation level's rows are unused (see `orientation`).
+    pub x: SVector<f64, N>,
+    /// Desired orientation of each orientation level, indexed by level (others unused).
+    pub orientation: [UnitQuaternion<f64>; N],
+    /// Desired velocity `ẋ_des` (angular velocity [rad/s] for orientation levels).
+    pub dx: SVector<f64, N>,
+    /// Desired acceleration `ẍ_des`.
+    pub ddx: SVector<f64, N>,
+}
+
+impl<const N: usize> Default for Desired<N> {
+    fn default() -> Self {
+        Self {
+            x: SVector::zeros(),
+            orientation: [UnitQuaternion::identity(); N],
+            dx: SVector::zeros(),
+            ddx: SVector::zeros(),
+        }
+    }
+}
+
+/// What one step produced: the torque and the per-level quantities worth recording.
+#[derive(Debug, Clone, Copy)]
+pub struct Output<const N: usize> {
+    /// Commanded joint torque `τ` [N·m, N], gravity included.
+    pub tau: SVector<f64, N>,
+    /// The power-conserving coupling compensation `τ_μ`.
+    pub tau_mu: SVector<f64, N>,
+    /// Stacked task forces `F` (hierarchical law) or commanded task accelerations `ẍ_cmd`
+    /// (feedback linearisation).
+    pub force: SVector<f64, N>,
+    /// Current task coordinates (orientation rows: 0).
+    pub x: SVector<f64, N>,
+    /// Task velocities `ẋ = A q̇`.
+    pub dx: SVector<f64, N>,
+    /// Position errors `x̃`.
+    pub error: SVector<f64, N>,
+    /// Velocity errors `ẋ − ẋ_des`.
+    pub velocity_error: SVector<f64, N>,
+    /// The damping `D` used (block diagonal).
+    pub damping: SMatrix<f64, N, N>,
+    /// Level energies `V_i = ½ x̃ᵢᵀ K_i x̃_i + ½ ẋ̃ᵢᵀ Λ_i ẋ̃_i` (41) [J], indexed by level.
+    pub energy: [f64; N],
+    /// Smallest Cholesky pivot of `G` within each level, indexed by level.
+    pub min_pivot: [f64; N],
+    /// `false` when `G` lost positive definiteness (or a pivot fell below the configured
+    /// minimum): the tasks are singular here and `τ` is not to be trusted.
+    pub well_conditioned: bool,
+}
+
+impl<const N: usize> Default for Output<N> {
+    fn default() -> Self {
+        let z = SVector::zeros();
+        Self {
+            tau: z,
+            tau_mu: z,
+            force: z,
+            x: z,
+            dx: z,
+            error: z,
+            velocity_error: z,
+            damping: SMatrix::zeros(),
+            energy: [0.0; N],
+            min_pivot: [0.0; N],
+            well_conditioned: true,
+        }
+    }
+}
+
+/// `X^{1/2}` of a symmetric positive definite 3×3 matrix.
+fn sqrt_spd(x: &Matrix3<f64>) -> Matrix3<f64> {
+    let eig = x.symmetric_eigen();
+    let sqrt = eig.eigenvalues.map(|l| l.max(0.0).sqrt());
+    eig.eigenvectors * Matrix3::from_diagonal(&sqrt) * eig.eigenvectors.transpose()
+}
+
+/// A controller: a model, a hierarchy, a law and the preallocated workspace for one step.
+#[derive(Debug, Clone)]
+pub struct Controller<const N: usize> {
+    model: Model<N>,
+    hierarchy: Hierarchy<N>,
+    law: Law,
+    min_pivot: f64,
+    sweep: Workspace<f64, N, 1>,
+    /// The decoupling of the last step.
+    pub decoupling: Decoupling<N>,
+    /// The output of the last step.
+    pub output: Output<N>,
+}
+
+impl<const N: usize> Controller<N> {
+    /// A controller for `hierarchy` on `model` (the controller's model, which may differ
+    /// from the plant's).
+    pub fn new(model: Model<N>, hierarchy: Hierarchy<N>, law: Law) -> Self {
+        let frame = hierarchy.frame().unwrap_or(crate::model::FrameId(0));
+        Self {
+            model,
+            hierarchy,
+            law,
+            min_pivot: 0.0,
+            sweep: Workspace::new([frame]),
+            decoupling: Decoupling::default(),
+            output: Output::default(),
+        }
+    }
+
+    /// Opt-in damped fallback near singularities: Cholesky pivots of `G` below `min_pivot`
+    /// are raised to it, which bounds `Λ` (and the torque) at the price of task accuracy
+    /// there. Off (0) by default: a singular task set then yields a non-finite torque, which
+    /// the daemon's safety layer turns into a fault.
+    pub fn set_min_pivot(&mut self, min_pivot: f64) {
+        self.min_pivot = min_pivot.max(0.0);
+    }
+
+    /// The controller's model.
+    pub fn model(&self) -> &Model<N> {
+        &self.model
+    }
+
+    /// The hierarchy.
+    pub fn hierarchy(&self) -> &Hierarchy<N> {
+        &self.hierarchy
+    }
+
+    /// The law.
+    pub fn law(&self) -> Law {
+        self.law
+    }
+
+    /// Switches the law (off the real-time path or at a cycle boundary).
+    pub fn set_law(&mut self, law: Law) {
+        self.law = law;
+    }
+
+    /// The model sweep of the last step (M, C, g, the task frame's pose and Jacobians).
+    pub fn sweep(&self) -> &Workspace<f64, N, 1> {
+        &self.sweep
+    }
+
+    /// The desired values that hold every level where it is at `q`: current coordinates,
+    /// zero velocity and acceleration.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn hold(&mut self, q: &SVector<f64, N>) -> Desired<N> {
+        self.model.sweep(q, &SVector::zeros(), &mut self.sweep);
+        let mut desired = Desired::default();
+        let frame = &self.sweep.frames[0];
+        let (mut a, mut a_dot) = (SMatrix::zeros(), SMatrix::zeros());
+        for (i, level) in self.hierarchy.levels().iter().enumerate() {
+            level.task.rows(
+                level.offset,
+                q,
+                Some(frame),
+                &mut a,
+                &mut a_dot,
+                &mut desired.x,
+            );
+            desired.orientation[i] = UnitQuaternion::from_rotation_matrix(&frame.pose.rotation);
+        }
+        desired
+    }
+
+    /// One control step at the measured `(q, q̇)` towards `desired`; `tau_ext` is the
+    /// external joint torque estimate [N·m] (used by case 2 and by feedback linearisation
+    /// with `ρ > 0`; `None` counts as zero). The result is in [`Controller::output`].
+    ///
+    /// # Real-time
+    /// No allocation, no locks, no system calls.
+    pub fn step(
+        &mut self,
+        q: &SVector<f64, N>,
+        dq: &SVector<f64, N>,
+        desired: &Desired<N>,
+        tau_ext: Option<&SVector<f64, N>>,
+    ) -> &Output<N> {
+        self.model.sweep(q, dq, &mut self.sweep);
+        let ws = &self.sweep;
+        let frame = &ws.frames[0];
+        let out = &mut self.output;
+        let dec = &mut self.decoupling;
+        for level in self.hierarchy.levels() {
+            level.task.rows(
+                level.offset,
+                q,
+                Some(frame),
+                &mut dec.a,
+                &mut dec.a_dot,
+                &mut out.x,
+            );
+        }
+        for (i, level) in self.hierarchy.levels().iter().enumerate() {
+            level.task.error(
+                level.offset,
+                &out.x,
+                Some(frame),
+                &desired.x,
+                &desired.orientation[i],
+                &mut out.error,
+            );
+        }
+        out.dx = dec.a * dq;
+        out.velocity_error = out.dx - desired.dx;
+        out.well_conditioned = dec.update(
+            &self.hierarchy,
+            &ws.mass_matrix,
+            &ws.coriolis,
+            self.min_pivot,
+        );
+
+        // Damping: constant blocks, plus the factorisation design on damping-ratio levels.
+        let feedback_linearisation = matches!(self.law, Law::FeedbackLinearisation { .. });
+        out.damping = *self.hierarchy.constant_damping();
+        for level in self.hierarchy.levels() {
+            if let Damping::Ratio {
+                sqrt_stiffness,
+                ratio,
+            } = &level.damping
+            {
+                let (o, m) = (level.offset, level.dim());
+                let mut lambda = Matrix3::identity();
+                if !feedback_linearisation {
+                    lambda
+                        .view_mut((0, 0), (m, m))
+                        .copy_from(&dec.lambda.view((o, o), (m, m)));
+                }
+                let sqrt_lambda = sqrt_spd(&lambda);
+                let xi = Matrix3::from_diagonal(ratio);
+                let d = sqrt_lambda * xi * sqrt_stiffness + sqrt_stiffness * xi * sqrt_lambda;
+                out.damping
+                    .view_mut((o, o), (m, m))
+                    .copy_from(&d.view((0, 0), (m, m)));
+            }
+        }
+
+        let k = self.hierarchy.stiffness();
+        let impedance = -(out.damping * out.velocity_error) - k * out.error;
+        let external = tau_ext.copied().unwrap_or_else(SVector::zeros);
+        match self.law {
+            Law::Hierarchical {
+                gamma,
+                compensate_external,
+            } => {
+                let v = dec.b * out.dx;
+                let mut mu_diagonal = dec.mu;
+                self.hierarchy.keep_block_diagonal(&mut mu_diagonal);
+                let mu_off = dec.mu - mu_diagonal;
+                out.tau_mu = dec.jbar.transpose() * (mu_off * v);
+                let feedforward = if gamma {
+                    dec.lambda * (dec.b * desired.ddx + dec.b_dot * desired.dx)
+                        + mu_diagonal * (dec.b * desired.dx)
+                } else {
+                    dec.lambda * desired.ddx + mu_diagonal * desired.dx
+                };
+                out.force = feedforward + impedance;
+                if compensate_external {
+                    // F_ẋ^ext = A⁻ᵀ τ_ext = Bᵀ J̄⁻ᵀ τ_ext; subtract (E − I) F_ẋ^ext, E = Lᵀ.
+                    let f_ext = dec.b.transpose() * (dec.jbar_inverse.transpose() * external);
+                    out.force -= dec.l.transpose() * f_ext - f_ext;
+                }
+                out.tau = ws.gravity + out.tau_mu + dec.jbar.transpose() * out.force;
+            }
+            Law::FeedbackLinearisation {
+                external_feedback: rho,
+            } => {
+                let a_inv = dec.jbar_inverse * dec.b;
+                let f_ext = a_inv.transpose() * external;
+                out.force = desired.ddx + impedance + f_ext * rho;
+                let ddq = a_inv * (out.force - dec.a_dot * dq);
+                out.tau_mu = SVector::zeros();
+                out.tau = ws.mass_matrix * ddq + ws.coriolis * dq + ws.gravity - external * rho;
+            }
+        }
+
+        // Level energies (41) and conditioning.
+        let kx = k * out.error;
+        let lx = dec.lambda * out.velocity_error;
+        out.energy = [0.0; N];
+        out.min_pivot = [f64::INFINITY; N];
+        let level_of = self.hierarchy.level_of();
+        for r in 0..N {
+            let i = level_of[r];
+            out.energy[i] += 0.5 * (out.error[r] * kx[r] + out.velocity_error[r] * lx[r]);
+            out.min_pivot[i] = out.min_pivot[i].min(dec.pivots[r]);
+        }
+        for i in self.hierarchy.levels().len()..N {
+            out.min_pivot[i] = 0.0;
+        }
+        &self.output
+    }
+}

@@ -1,0 +1,59 @@
+//! The controller: task hierarchies, the hierarchical decoupling, and the hierarchical
+//! impedance tracking law of Dietrich & Ott (`shared/paper/hierarchical-impedance-tracking.md`,
+//! implemented as `shared/reference/control-law.md` lays it out) with feedback
+//! linearisation as the baseline behind the same interface.
+//!
+//! - [`Hierarchy`]: the levels (task, gains), from a TOML file, validated against the model.
+//! - [`Decoupling`]: `Λ`, `B`, `Ḃ`, `J̄`, `J̄̇`, `μ` from one block factorisation.
+//! - [`Controller::step`]: `τ` and per-level diagnostics into preallocated storage.
+//!
+//! Frames, units and sign conventions are those of [`crate::model`]. Rotational tasks use
+//! the geometric Jacobian (angular velocity rows).
+//!
+//! # Real-time
+//!
+//! Building a hierarchy allocates; [`Controller::step`] and [`Controller::hold`] do not
+//! allocate, lock or make system calls.
+
+mod decoupling;
+mod desired;
+mod hierarchy;
+mod law;
+mod task;
+
+pub use decoupling::Decoupling;
+pub use desired::{DesiredConfig, LevelDesired};
+pub use hierarchy::{
+    Damping, GainConfig, Hierarchy, HierarchyConfig, JointRef, Level, LevelConfig,
+};
+pub use law::{Controller, Desired, Law, Output};
+pub use task::{Task, orientation_error, wrap_angle};
+
+/// What can go wrong when configuring a controller. Each variant names the setting.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ControlError {
+    /// A configuration key with a bad value.
+    #[error("{key} = {value}: {reason}")]
+    Config {
+        /// The key, e.g. `level[2].stiffness`.
+        key: String,
+        /// The value as given.
+        value: String,
+        /// What is wrong and what it must be.
+        reason: String,
+    },
+    /// The task dimensions do not add up to the number of joints.
+    #[error(
+        "task dimensions {dims} = {sum}, but the robot has {dof} joints: the levels must \
+         add up to exactly {dof} (the paper's Assumption 1)"
+    )]
+    DimensionMismatch {
+        /// Σ m_i.
+        sum: usize,
+        /// Joints.
+        dof: usize,
+        /// The dimensions, e.g. `3 + 3 + 2`.
+        dims: String,
+    },
+}
