@@ -32,6 +32,67 @@ enum Command {
         #[command(subcommand)]
         command: ModelCommand,
     },
+    /// Evaluate controllers.
+    Control {
+        #[command(subcommand)]
+        command: ControlCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum ControlCommand {
+    /// The torque a hierarchy commands at one state, with Λ, B, Ḃ, μ, τ_μ, F and the level
+    /// energies, as JSON.
+    Eval {
+        /// The hierarchy file (levels, tasks, gains; it names its model file).
+        #[arg(long)]
+        hierarchy: PathBuf,
+        /// A model configuration file to use instead of the hierarchy's own.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Joint positions [rad or m], comma separated.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            required = true
+        )]
+        q: Vec<f64>,
+        /// Joint velocities (default zero).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        dq: Vec<f64>,
+        /// Desired values per level (JSON, see the README); default: hold every level where
+        /// it is.
+        #[arg(long)]
+        des: Option<PathBuf>,
+        /// The control law.
+        #[arg(long, value_enum, default_value = "hierarchical")]
+        law: LawChoice,
+        /// Leave out the γ terms (the higher levels' desired motion fed forward).
+        #[arg(long)]
+        no_gamma: bool,
+        /// Case 1 (no external-force feedback) or 2 (compensate lower levels' external
+        /// forces, using --tau-ext) of (33).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
+        case: u8,
+        /// Feedback gain on the external torque for feedback linearisation (1, 0.95, 0).
+        #[arg(long, default_value_t = 1.0)]
+        external_feedback: f64,
+        /// External joint torque estimate [N·m], comma separated (default zero).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        tau_ext: Vec<f64>,
+        /// Indent the JSON.
+        #[arg(long)]
+        pretty: bool,
+    },
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum LawChoice {
+    /// The hierarchical impedance tracking law of Dietrich & Ott.
+    Hierarchical,
+    /// Feedback linearisation with Λ_des = I.
+    FeedbackLinearisation,
 }
 
 #[derive(Debug, Subcommand)]
@@ -221,6 +282,45 @@ impl WithModel for Eval {
     }
 }
 
+struct ControlEval {
+    hierarchy: lwrd::control::HierarchyConfig,
+    q: Vec<f64>,
+    dq: Vec<f64>,
+    des: Option<lwrd::control::DesiredConfig>,
+    law: lwrd::control::Law,
+    tau_ext: Vec<f64>,
+    pretty: bool,
+}
+
+impl WithModel for ControlEval {
+    fn run<const N: usize>(self, model: Model<N>) -> Result<()> {
+        use lwrd::control::{ControlEvaluation, Controller, Hierarchy};
+        let q = joint_vector::<N>("q", &self.q)?;
+        let dq = joint_vector::<N>("dq", &self.dq)?;
+        let tau_ext = joint_vector::<N>("tau-ext", &self.tau_ext)?;
+        for (name, v) in [("q", &q), ("dq", &dq), ("tau-ext", &tau_ext)] {
+            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+                return Err(format!("--{name}[{k}] is {}, not a finite number", v[k]).into());
+            }
+        }
+        let hierarchy = Hierarchy::new(&self.hierarchy, &model)?;
+        let mut controller = Controller::new(model, hierarchy, self.law);
+        let hold = controller.hold(&q);
+        let desired = match &self.des {
+            Some(d) => d.resolve(controller.hierarchy(), &hold)?,
+            None => hold,
+        };
+        let evaluation = ControlEvaluation::new(&mut controller, &q, &dq, &desired, Some(&tau_ext));
+        let json = if self.pretty {
+            serde_json::to_string_pretty(&evaluation)?
+        } else {
+            serde_json::to_string(&evaluation)?
+        };
+        println!("{json}");
+        Ok(())
+    }
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { config } => lwrd::demo::run(&ModelConfig::load(&config)?),
@@ -248,6 +348,53 @@ fn run(cli: Cli) -> Result<()> {
                 pretty,
             },
         ),
+        Command::Control {
+            command:
+                ControlCommand::Eval {
+                    hierarchy,
+                    model,
+                    q,
+                    dq,
+                    des,
+                    law,
+                    no_gamma,
+                    case,
+                    external_feedback,
+                    tau_ext,
+                    pretty,
+                },
+        } => {
+            let hierarchy = lwrd::control::HierarchyConfig::load(&hierarchy)?;
+            let model_path = model.or_else(|| hierarchy.model.clone()).ok_or(
+                "the hierarchy file names no model: add `model = \"...\"` or pass --model",
+            )?;
+            let des = match des {
+                Some(path) => Some(lwrd::control::DesiredConfig::from_json(
+                    &std::fs::read_to_string(&path)
+                        .map_err(|e| format!("cannot read {}: {e}", path.display()))?,
+                )?),
+                None => None,
+            };
+            let law = match law {
+                LawChoice::Hierarchical => lwrd::control::Law::Hierarchical {
+                    gamma: !no_gamma,
+                    compensate_external: case == 2,
+                },
+                LawChoice::FeedbackLinearisation => {
+                    lwrd::control::Law::FeedbackLinearisation { external_feedback }
+                }
+            };
+            let eval = ControlEval {
+                hierarchy,
+                q,
+                dq,
+                des,
+                law,
+                tau_ext,
+                pretty,
+            };
+            dispatch(&ModelConfig::load(&model_path)?, eval)
+        }
     }
 }
 

@@ -19,6 +19,7 @@ mod decoupling;
 mod desired;
 mod hierarchy;
 mod law;
+mod report;
 mod task;
 
 pub use decoupling::Decoupling;
@@ -27,6 +28,7 @@ pub use hierarchy::{
     Damping, GainConfig, Hierarchy, HierarchyConfig, JointRef, Level, LevelConfig,
 };
 pub use law::{Controller, Desired, Law, Output};
+pub use report::{ControlEvaluation, LevelEvaluation};
 pub use task::{Task, orientation_error, wrap_angle};
 
 /// What can go wrong when configuring a controller. Each variant names the setting.
