@@ -114,12 +114,25 @@ impl HierarchyConfig {
     /// Parses a hierarchy document.
     ///
     /// # Errors
-    /// [`ControlError::Config`] with the parser's message.
+    /// [`ControlError::Config`] with the parser's message, its line and column and the text
+    /// of that line (which names the key).
     pub fn from_toml_str(text: &str) -> Result<Self, ControlError> {
-        toml::from_str(text).map_err(|e| ControlError::Config {
-            key: "hierarchy".into(),
-            value: "<toml>".into(),
-            reason: e.message().trim().to_owned(),
+        toml::from_str(text).map_err(|e| {
+            let message = e.message().trim();
+            let reason = match e.span().and_then(|s| text.get(..s.start)) {
+                Some(before) => {
+                    let line = before.matches('\n').count() + 1;
+                    let column = before.rsplit('\n').next().unwrap_or("").chars().count() + 1;
+                    let source = text.lines().nth(line - 1).unwrap_or("").trim();
+                    format!("{message} at line {line} column {column} (`{source}`)")
+                }
+                None => message.to_owned(),
+            };
+            ControlError::Config {
+                key: "hierarchy".into(),
+                value: "<toml>".into(),
+                reason,
+            }
         })
     }
 }
@@ -169,12 +182,34 @@ pub struct Hierarchy<const N: usize> {
     frame: Option<FrameId>,
 }
 
-/// The usual symmetric-positive-definite check for a gain, with the key in the error.
-fn spd(key: &str, m: &DMatrix<f64>) -> Result<(), ControlError> {
+/// A gain as it was written: `1500.0`, `[1.0, 2.0]` or `[[1.0, 0.0], [0.0, 1.0]]`.
+fn gain_text(gain: &GainConfig) -> String {
+    match gain {
+        GainConfig::Scalar(k) => format!("{k:?}"),
+        GainConfig::Diagonal(v) => format!("{v:?}"),
+        GainConfig::Matrix(rows) => format!("{rows:?}"),
+    }
+}
+
+/// Joints as they were written: `["lwr_a1_joint", 3]`.
+fn joints_text(refs: &[JointRef]) -> String {
+    let items: Vec<String> = refs
+        .iter()
+        .map(|r| match r {
+            JointRef::Name(n) => format!("{n:?}"),
+            JointRef::Number(n) => n.to_string(),
+        })
+        .collect();
+    format!("[{}]", items.join(", "))
+}
+
+/// The usual symmetric-positive-definite check for a gain `m`, written as `given`, with the
+/// key in the error.
+fn spd(key: &str, given: &str, m: &DMatrix<f64>) -> Result<(), ControlError> {
     if m.iter().any(|x| !x.is_finite()) {
         return Err(ControlError::Config {
             key: key.into(),
-            value: format!("{:?}", m.as_slice()),
+            value: given.into(),
             reason: "every entry must be finite".into(),
         });
     }
@@ -182,7 +217,7 @@ fn spd(key: &str, m: &DMatrix<f64>) -> Result<(), ControlError> {
     if asym > 1e-12 * (1.0 + m.abs().max()) {
         return Err(ControlError::Config {
             key: key.into(),
-            value: format!("{m}").replace('\n', " "),
+            value: given.into(),
             reason: format!("must be symmetric (largest |K − Kᵀ| entry {asym:e})"),
         });
     }
@@ -190,7 +225,7 @@ fn spd(key: &str, m: &DMatrix<f64>) -> Result<(), ControlError> {
     if min <= 0.0 {
         return Err(ControlError::Config {
             key: key.into(),
-            value: format!("{m}").replace('\n', " "),
+            value: given.into(),
             reason: format!("must be positive definite (smallest eigenvalue {min:e})"),
         });
     }
@@ -214,7 +249,7 @@ fn gain_matrix(key: &str, gain: &GainConfig, dim: usize) -> Result<DMatrix<f64>,
             DMatrix::from_fn(dim, dim, |i, j| rows[i][j])
         }
     };
-    spd(key, &m)?;
+    spd(key, &gain_text(gain), &m)?;
     Ok(m)
 }
 
@@ -242,37 +277,42 @@ impl<const N: usize> Hierarchy<N> {
         let mut used_joints: Vec<usize> = Vec::new();
         let mut dims = Vec::new();
         if config.level.is_empty() {
-            return Err(bad(
-                "level".into(),
-                "[]",
-                "a hierarchy needs at least one level",
-            ));
+            return Err(ControlError::Config {
+                key: "level".into(),
+                value: "[]".into(),
+                reason: "a hierarchy needs at least one level".into(),
+            });
         }
         for (i, lc) in config.level.iter().enumerate() {
             let key = |k: &str| format!("level[{}].{k}", i + 1);
-            let only = |present: bool, k: &str| {
-                if present {
-                    Err(bad(
-                        key(k),
-                        &lc.task,
-                        &format!("'{k}' does not apply to a {} task", lc.task),
-                    ))
-                } else {
-                    Ok(())
-                }
+            let only = |given: Option<&str>, k: &str| match given {
+                Some(value) => Err(ControlError::Config {
+                    key: key(k),
+                    value: value.into(),
+                    reason: format!("'{k}' does not apply to {} tasks", lc.task),
+                }),
+                None => Ok(()),
             };
+            let missing = |k: &str, reason: String| ControlError::Config {
+                key: key(k),
+                value: "<missing>".into(),
+                reason,
+            };
+            let given_joints = lc.joints.as_deref().map(joints_text);
+            let given_axes = lc.axes.as_ref().map(|a| format!("{a:?}"));
+            let given_frame = lc.frame.as_ref().map(|f| format!("{f:?}"));
             let frame_of = || -> Result<FrameId, ControlError> {
                 let name = lc
                     .frame
                     .as_ref()
-                    .ok_or_else(|| bad(key("frame"), &lc.task, "a Cartesian task needs a frame"))?;
+                    .ok_or_else(|| missing("frame", format!("{} tasks need a frame", lc.task)))?;
                 model
                     .frame_id(name)
                     .map_err(|e| bad(key("frame"), name, &e.to_string()))
             };
             let task = match lc.task.as_str() {
                 "translation" => {
-                    only(lc.joints.is_some(), "joints")?;
+                    only(given_joints.as_deref(), "joints")?;
                     let axes_text = lc.axes.clone().unwrap_or_else(|| "xyz".into());
                     let mut axes = Vec::new();
                     for c in axes_text.chars() {
@@ -302,8 +342,8 @@ impl<const N: usize> Hierarchy<N> {
                     }
                 }
                 "orientation" | "planar-orientation" => {
-                    only(lc.joints.is_some(), "joints")?;
-                    only(lc.axes.is_some(), "axes")?;
+                    only(given_joints.as_deref(), "joints")?;
+                    only(given_axes.as_deref(), "axes")?;
                     let f = frame_of()?;
                     if lc.task == "orientation" {
                         Task::Orientation { frame: f }
@@ -312,14 +352,10 @@ impl<const N: usize> Hierarchy<N> {
                     }
                 }
                 "joints" => {
-                    only(lc.frame.is_some(), "frame")?;
-                    only(lc.axes.is_some(), "axes")?;
+                    only(given_frame.as_deref(), "frame")?;
+                    only(given_axes.as_deref(), "axes")?;
                     let refs = lc.joints.as_ref().ok_or_else(|| {
-                        bad(
-                            key("joints"),
-                            &lc.task,
-                            "a joint task needs a list of joints",
-                        )
+                        missing("joints", "a joint task needs a list of joints".into())
                     })?;
                     if refs.is_empty() {
                         return Err(bad(key("joints"), refs, "name at least one joint"));
@@ -370,12 +406,15 @@ impl<const N: usize> Hierarchy<N> {
                 }
             };
             if let Some(f) = task.frame() {
-                if frame.is_some_and(|g| g != f) {
-                    return Err(bad(
-                        key("frame"),
-                        &lc.frame,
-                        "all Cartesian tasks of a hierarchy must use one frame (this build computes one frame's Jacobian per cycle)",
-                    ));
+                if let Some(g) = frame.filter(|&g| g != f) {
+                    return Err(ControlError::Config {
+                        key: key("frame"),
+                        value: given_frame.unwrap_or_default(),
+                        reason: format!(
+                            "all Cartesian tasks of a hierarchy must use one frame, and an earlier level uses '{}' (this build computes one frame's Jacobian per cycle)",
+                            model.frame(g).name
+                        ),
+                    });
                 }
                 frame = Some(f);
             }
@@ -395,19 +434,21 @@ impl<const N: usize> Hierarchy<N> {
                 }
                 (None, Some(ratio)) => {
                     if m > 3 {
-                        return Err(bad(
-                            key("damping_ratio"),
-                            &lc.damping_ratio,
-                            "a damping ratio is supported for levels of at most 3 dimensions; give a damping matrix",
-                        ));
+                        return Err(ControlError::Config {
+                            key: key("damping_ratio"),
+                            value: gain_text(ratio),
+                            reason: format!(
+                                "a damping ratio is supported for levels of at most 3 dimensions (this one has {m}); give a damping matrix"
+                            ),
+                        });
                     }
                     let xi = gain_matrix(&key("damping_ratio"), ratio, m)?;
                     if (0..m).any(|r| (0..m).any(|c| r != c && xi[(r, c)] != 0.0)) {
-                        return Err(bad(
-                            key("damping_ratio"),
-                            ratio,
-                            "a damping ratio is a scalar or one value per axis",
-                        ));
+                        return Err(ControlError::Config {
+                            key: key("damping_ratio"),
+                            value: gain_text(ratio),
+                            reason: "a damping ratio is a scalar or one value per axis".into(),
+                        });
                     }
                     let eig = k.clone().symmetric_eigen();
                     let sqrt_k = &eig.eigenvectors
@@ -424,19 +465,18 @@ impl<const N: usize> Hierarchy<N> {
                         ratio,
                     }
                 }
-                (Some(_), Some(_)) => {
-                    return Err(bad(
-                        key("damping"),
-                        &lc.damping,
-                        "give either damping or damping_ratio, not both",
-                    ));
+                (Some(d), Some(ratio)) => {
+                    return Err(ControlError::Config {
+                        key: key("damping"),
+                        value: gain_text(d),
+                        reason: format!(
+                            "give either damping or damping_ratio (= {}), not both",
+                            gain_text(ratio)
+                        ),
+                    });
                 }
                 (None, None) => {
-                    return Err(bad(
-                        key("damping"),
-                        &lc.task,
-                        "give damping or damping_ratio",
-                    ));
+                    return Err(missing("damping", "give damping or damping_ratio".into()));
                 }
             };
             for r in offset..offset + m {
