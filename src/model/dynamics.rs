@@ -45,6 +45,10 @@ impl<const N: usize> Model<N> {
     }
 
     /// The composite-body backward pass over a forward pass `kin`.
+    ///
+    /// Inlined so that each caller's choice of outputs is known at compile time and the work
+    /// for the others (e.g. the rotational inertias, for `g` alone) is compiled out.
+    #[inline(always)]
     pub(crate) fn composite_pass<T: Real>(
         &self,
         kin: &Kinematics<T, N>,
@@ -55,12 +59,15 @@ impl<const N: usize> Model<N> {
             mut coriolis,
             mut gravity,
         } = out;
-        let base_acceleration = self.gravity_acceleration::<T>();
+        // The base acceleration that stands in for gravity is (0, −g): only its linear part is
+        // non-zero, so I (0, −g) = (h × (−g), −m g).
+        let minus_g = self.gravity_acceleration::<T>().linear;
         let mut inertia_c = SpatialInertia::<T>::zero();
         let mut coriolis_c = CoriolisOperator::<T>::zero();
-        // Per joint i: I^c_i S_i and (B^c_i)ᵀ S_i, for the lower triangle of C.
+        // Per joint i: I^c_i S_i and (B^c_i)ᵀ S_i, for the lower triangle of C; the latter's
+        // linear part is always zero, so only its moment is kept.
         let mut inertia_axis = [Force::<T>::zero(); N];
-        let mut coriolis_axis_t = [Force::<T>::zero(); N];
+        let mut coriolis_axis_t = [Vector3::<T>::zeros(); N];
         for j in (0..N).rev() {
             let inertia = self.world_inertia(j, &kin.body_pose[j]);
             inertia_c = inertia_c.add(&inertia);
@@ -76,7 +83,11 @@ impl<const N: usize> Model<N> {
                 m[(j, j)] = s.dot(&f_j) + real(self.armature[j]);
             }
             if let Some(g) = gravity.as_deref_mut() {
-                g[j] = s.dot(&inertia_c.apply(&base_acceleration));
+                let weight = Force {
+                    moment: inertia_c.first_moment.cross(&minus_g),
+                    force: minus_g * inertia_c.mass,
+                };
+                g[j] = s.dot(&weight);
             }
             if let Some(c) = coriolis.as_deref_mut() {
                 coriolis_c = coriolis_c.add(&CoriolisOperator::new(&inertia, &kin.velocity[j]));
@@ -84,14 +95,14 @@ impl<const N: usize> Model<N> {
                 for i in 0..=j {
                     c[(i, j)] = kin.axis[i].dot(&upper);
                 }
-                coriolis_axis_t[j] = coriolis_c.apply_transpose(s);
+                coriolis_axis_t[j] = coriolis_c.apply_transpose(s).moment;
             }
         }
         if let Some(c) = coriolis {
             for i in 1..N {
                 for j in 0..i {
                     c[(i, j)] = kin.axis_dot[j].dot(&inertia_axis[i])
-                        + kin.axis[j].dot(&coriolis_axis_t[i]);
+                        + kin.axis[j].angular.dot(&coriolis_axis_t[i]);
                 }
             }
         }

@@ -40,6 +40,35 @@ fn pose_to<T: Real>(p: &IsometryMatrix3<f64>) -> IsometryMatrix3<T> {
     IsometryMatrix3::from_parts(Translation3::from(t), Rotation3::from_matrix_unchecked(r))
 }
 
+/// `±e_k`, the coordinate axis that a unit `axis` is, as `(k, ±1)`; `None` for any other axis.
+#[inline(always)]
+fn coordinate_axis(axis: &Vector3<f64>) -> Option<(usize, f64)> {
+    let k = axis.iamax();
+    let off_axis_zero = (0..3).all(|i| i == k || axis[i] == 0.0);
+    (off_axis_zero && axis[k].abs() == 1.0).then_some((k, axis[k]))
+}
+
+/// `rotation · Rot(axis, angle)`, the frame `rotation` turned about its own unit `axis`.
+///
+/// About a coordinate axis `±e_k` (what URDFs nearly always use) only the two other columns
+/// mix, `(r_i, r_j) ← (c r_i + s r_j, c r_j − s r_i)`: 12 multiplications instead of building
+/// the axis-angle matrix and a full 3×3 product. Other axes take the general path.
+#[inline(always)]
+fn turned<T: Real>(rotation: &Rotation3<T>, axis: &Vector3<f64>, angle: T) -> Rotation3<T> {
+    let Some((k, sign)) = coordinate_axis(axis) else {
+        let local_axis = Unit::new_unchecked(axis.map(real::<T>));
+        return rotation * Rotation3::from_axis_angle(&local_axis, angle);
+    };
+    let (s, c) = angle.sin_cos();
+    let s = s * real::<T>(sign);
+    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+    let r = rotation.matrix();
+    let mut turned = *r;
+    turned.set_column(i, &(r.column(i) * c + r.column(j) * s));
+    turned.set_column(j, &(r.column(j) * c - r.column(i) * s));
+    Rotation3::from_matrix_unchecked(turned)
+}
+
 impl<T: Real, const N: usize> Kinematics<T, N> {
     /// Pose of a named frame in `base`.
     ///
@@ -68,11 +97,16 @@ impl<T: Real, const N: usize> Kinematics<T, N> {
         jacobian_dot: &mut SMatrix<T, 6, N>,
     ) -> IsometryMatrix3<T> {
         let pose = self.frame_pose(model, frame);
-        jacobian.fill(T::zero());
-        jacobian_dot.fill(T::zero());
         let Some(body) = model.frame(frame).body else {
+            jacobian.fill(T::zero());
+            jacobian_dot.fill(T::zero());
             return pose;
         };
+        // Joints beyond `body` do not move the frame; the loop below writes the others.
+        for j in body + 1..N {
+            jacobian.column_mut(j).fill(T::zero());
+            jacobian_dot.column_mut(j).fill(T::zero());
+        }
         let p = pose.translation.vector;
         // ṗ: the velocity of the frame origin, fixed to `body`.
         let dp = self.velocity[body].point_velocity(&p);
@@ -113,10 +147,9 @@ impl<const N: usize> Model<N> {
             let point = joint_frame.translation.vector;
             let (pose, axis) = match joint.kind {
                 JointKind::Revolute => {
-                    let turn = Rotation3::from_axis_angle(&Unit::new_unchecked(local_axis), q[k]);
                     let pose = IsometryMatrix3::from_parts(
                         joint_frame.translation,
-                        joint_frame.rotation * turn,
+                        turned(&joint_frame.rotation, &joint.axis, q[k]),
                     );
                     (
                         pose,

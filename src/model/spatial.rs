@@ -24,11 +24,14 @@ pub(crate) fn real<T: Real>(x: f64) -> T {
     nalgebra::convert(x)
 }
 
-/// `[a]×`, the skew-symmetric matrix with `[a]× b = a × b`.
+/// `[a]× m`: each column of `m` crossed with `a` (18 multiplications, not a 3×3 product's 27).
 #[inline(always)]
-pub(crate) fn skew<T: Real>(a: &Vector3<T>) -> Matrix3<T> {
-    let z = T::zero();
-    Matrix3::new(z, -a.z, a.y, a.z, z, -a.x, -a.y, a.x, z)
+pub(crate) fn skew_mul<T: Real>(a: &Vector3<T>, m: &Matrix3<T>) -> Matrix3<T> {
+    Matrix3::from_columns(&[
+        a.cross(&m.column(0).into_owned()),
+        a.cross(&m.column(1).into_owned()),
+        a.cross(&m.column(2).into_owned()),
+    ])
 }
 
 /// A spatial motion vector: angular part first, then the linear velocity of the point at the
@@ -149,12 +152,17 @@ impl<T: Real> SpatialInertia<T> {
     /// `inertia_com` [kg·m²] about its centre of mass, both in the base frame.
     #[inline(always)]
     pub fn from_com(mass: T, com: &Vector3<T>, inertia_com: &Matrix3<T>) -> Self {
-        // Parallel axis: I_O = I_c + m (|c|² 1 − c cᵀ).
-        let shift = (Matrix3::identity() * com.norm_squared() - com * com.transpose()) * mass;
+        // Parallel axis: I_O = I_c + m (|c|² 1 − c cᵀ) = I_c + (h·c) 1 − h cᵀ with h = m c.
+        let first_moment = com * mass;
+        let mut rotational = inertia_com - first_moment * com.transpose();
+        let hc = first_moment.dot(com);
+        for k in 0..3 {
+            rotational[(k, k)] += hc;
+        }
         Self {
             mass,
-            first_moment: com * mass,
-            rotational: inertia_com + shift,
+            first_moment,
+            rotational,
         }
     }
 
@@ -208,16 +216,31 @@ impl<T: Real> CoriolisOperator<T> {
     }
 
     /// `B(V)` for the inertia `inertia` moving with `velocity`.
+    ///
+    /// `inertia.rotational` must be symmetric, as every physical inertia is: the closed form
+    /// used here relies on `I_O = I_Oᵀ`.
     #[inline(always)]
     pub fn new(inertia: &SpatialInertia<T>, velocity: &Motion<T>) -> Self {
         let half: T = real(0.5);
         let momentum = inertia.apply(velocity);
-        let w = skew(&velocity.angular);
-        let v = skew(&velocity.linear);
-        let h = skew(&inertia.first_moment);
-        let i_o = &inertia.rotational;
+        let (w, v) = (&velocity.angular, &velocity.linear);
+        let h = &inertia.first_moment;
         // B_ωω = ½ ( [ω]× I_O − I_O [ω]× − [v]×[h]× − [h]×[v]× − [n]× )
-        let angular = (w * i_o - i_o * w - v * h - h * v - skew(&momentum.moment)) * half;
+        //      = sym([ω]× I_O − h vᵀ) + (v·h) 1 − ½ [n]×,   sym(X) = ½ (X + Xᵀ),
+        // because I_O [ω]× = −([ω]× I_O)ᵀ for a symmetric I_O and [a]×[b]× = b aᵀ − (a·b) 1.
+        // Written out entry by entry, without forming the skew matrices' products.
+        let x = skew_mul(w, &inertia.rotational) - h * v.transpose();
+        let vh = v.dot(h);
+        let n = momentum.moment * half;
+        let s01 = (x.m12 + x.m21) * half;
+        let s02 = (x.m13 + x.m31) * half;
+        let s12 = (x.m23 + x.m32) * half;
+        #[rustfmt::skip]
+        let angular = Matrix3::new(
+            x.m11 + vh, s01 + n.z,  s02 - n.y,
+            s01 - n.z,  x.m22 + vh, s12 + n.x,
+            s02 + n.y,  s12 - n.x,  x.m33 + vh,
+        );
         Self {
             angular,
             momentum: momentum.force,
@@ -256,6 +279,11 @@ impl<T: Real> CoriolisOperator<T> {
 mod tests {
     use super::*;
     use nalgebra::{Matrix6, Vector6};
+
+    /// `[a]×`, the skew-symmetric matrix with `[a]× b = a × b`.
+    fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
+        Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
+    }
 
     fn crm(v: &Motion<f64>) -> Matrix6<f64> {
         let mut m = Matrix6::zeros();
