@@ -2,74 +2,30 @@
 //! forward dynamics and the frame Jacobians, for the LWR and the planar robot, on `f64` and
 //! on dual numbers.
 //!
-//! A counting global allocator wraps the system allocator. Only allocations made on the
-//! test's own thread while the `COUNTING` flag is set are counted, so the test harness's
-//! threads cannot disturb the count. The models are loaded (which allocates) before counting
+//! `assert_no_alloc`'s global allocator counts the (de)allocations made on the test's own
+//! thread inside `assert_no_alloc(…)`, so the test harness's threads cannot disturb the
+//! count. The models are loaded (which allocates) before counting
 //! starts. This binary holds a single test.
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::hint::black_box;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
+use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, violation_count};
 use common::{Q0, lwr, planar6};
 use lwrd::model::{Model, Workspace};
 use nalgebra::SVector;
 use num_dual::Dual64;
 
-struct CountingAlloc;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note_allocation() {
-    // `try_with`: never touch the thread-local during thread teardown.
-    if COUNTING.try_with(Cell::get).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: every call is forwarded unchanged to `System`, which upholds the contract.
-unsafe impl GlobalAlloc for CountingAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note_allocation();
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note_allocation();
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note_allocation();
-        // SAFETY: `ptr` was allocated by `System` (through this wrapper) with `layout`.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` was allocated by `System` (through this wrapper) with `layout`.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: CountingAlloc = CountingAlloc;
+static GLOBAL: AllocDisabler = AllocDisabler;
 
-/// Runs `f` with counting on and returns the number of allocations it made.
+/// Runs `f` with the allocator armed on this thread and returns the number of
+/// (de)allocations it made.
 fn count_allocations(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    COUNTING.with(|c| c.set(true));
-    f();
-    COUNTING.with(|c| c.set(false));
-    ALLOCATIONS.load(Ordering::Relaxed) - before
+    reset_violation_count();
+    assert_no_alloc(f);
+    violation_count() as usize
 }
 
 /// Calls of each algorithm per robot (fewer in an unoptimised build, which is ~50× slower).
@@ -120,7 +76,10 @@ fn model_algorithms_do_not_allocate() {
     let seen = count_allocations(|| {
         black_box(Box::new(1u64));
     });
-    assert_eq!(seen, 1, "the counting allocator does not count");
+    assert_eq!(
+        seen, 2,
+        "the counting allocator must see a Box made and dropped"
+    );
 
     // Everything that allocates happens here, before counting.
     let mut lwr = lwr();

@@ -1,72 +1,29 @@
 //! Decode, encode, `check_finite`, the sequence helpers and error formatting allocate
 //! nothing.
 //!
-//! A counting global allocator wraps the system allocator. Only allocations made on the
-//! test's own thread while the `COUNTING` flag is set are counted, so the test harness's
-//! threads cannot disturb the count. This binary holds a single test.
+//! `assert_no_alloc`'s global allocator counts the (de)allocations made on the test's own
+//! thread inside `assert_no_alloc(…)`, so the test harness's threads cannot disturb the
+//! count. This binary holds a single test.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::fmt::Write as _;
 use std::hint::black_box;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use fri_protocol::{
     CMD_SIZE, CmdDatagram, CommandFlags, DecodeError, MSR_SIZE, MsrDatagram, SendCounter,
     SeqTracker, seq_diff,
 };
 
-struct CountingAlloc;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note_allocation() {
-    // `try_with`: never touch the thread-local during thread teardown.
-    if COUNTING.try_with(Cell::get).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: every call is forwarded unchanged to `System`, which upholds the contract.
-unsafe impl GlobalAlloc for CountingAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note_allocation();
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note_allocation();
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note_allocation();
-        // SAFETY: `ptr` was allocated by `System` (through this wrapper) with `layout`.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` was allocated by `System` (through this wrapper) with `layout`.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, violation_count};
 
 #[global_allocator]
-static GLOBAL: CountingAlloc = CountingAlloc;
+static GLOBAL: AllocDisabler = AllocDisabler;
 
-/// Runs `f` with counting on and returns the number of allocations it made.
+/// Runs `f` with the allocator armed on this thread and returns the number of
+/// (de)allocations it made.
 fn count_allocations(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    COUNTING.with(|c| c.set(true));
-    f();
-    COUNTING.with(|c| c.set(false));
-    ALLOCATIONS.load(Ordering::Relaxed) - before
+    reset_violation_count();
+    assert_no_alloc(f);
+    violation_count() as usize
 }
 
 /// A fixed-size text sink, to format errors the way a non-allocating logger would.
@@ -93,7 +50,10 @@ fn codec_and_sequence_helpers_do_not_allocate() {
     let seen = count_allocations(|| {
         black_box(Box::new(1u64));
     });
-    assert_eq!(seen, 1, "the counting allocator does not count");
+    assert_eq!(
+        seen, 2,
+        "the counting allocator must see a Box made and dropped"
+    );
 
     // Everything prepared outside the counted section.
     let mut msr = MsrDatagram::default();
