@@ -117,7 +117,7 @@ impl<const N: usize> Decoupling<N> {
     ///
     /// # Real-time
     /// No allocation; a few dozen N×N products.
-    pub(crate) fn update(
+    pub fn update(
         &mut self,
         hierarchy: &Hierarchy<N>,
         mass_matrix: &SMatrix<f64, N, N>,
