@@ -505,3 +505,43 @@ fn energies_and_damping_design() {
         0.0
     ));
 }
+
+/// A mass-diagonal offset in the controller is the same as more armature in its model, and
+/// a Coriolis scale of 1 changes nothing: two independent paths to the same torque.
+#[test]
+fn model_mismatch_matches_a_changed_model() {
+    let (model, h) = lwr();
+    let q = SVector::from(common::Q0);
+    let dq = SVector::from([0.3, -0.2, 0.5, 0.1, -0.4, 0.6, 0.2]);
+    let offset = SVector::from([0.02, 0.01, 0.03, 0.0, 0.005, 0.001, 0.002]);
+    let mut distorted = Controller::new(model.clone(), h.clone(), Law::default());
+    distorted.set_mismatch(lwrd::control::ModelMismatch {
+        mass_diagonal_offset: offset,
+        coriolis_scale: 1.0,
+    });
+    let mut heavier = model.clone();
+    let armature: [f64; 7] = std::array::from_fn(|k| model.armature()[k] + offset[k]);
+    heavier.set_armature(armature).unwrap();
+    let mut reference = Controller::new(heavier, h.clone(), Law::default());
+    let desired = moving_desired(&mut reference, &q, &[0.5, -0.3, 0.8, 0.2, -0.6, 0.4, 1.0]);
+    let a = distorted.step(&q, &dq, &desired, None).tau;
+    let b = reference.step(&q, &dq, &desired, None).tau;
+    assert!(close(&a, &b, 1e-12, 1e-12), "{a}\n{b}");
+    // Scaling C changes τ, and only through the velocity-dependent terms.
+    let mut scaled = Controller::new(model.clone(), h.clone(), Law::default());
+    scaled.set_mismatch(lwrd::control::ModelMismatch {
+        mass_diagonal_offset: SVector::zeros(),
+        coriolis_scale: 0.7,
+    });
+    let c = scaled.step(&q, &dq, &desired, None).tau;
+    let at_rest = scaled.step(&q, &SVector::zeros(), &desired, None).tau;
+    let mut plain = Controller::new(model, h, Law::default());
+    let d = plain.step(&q, &dq, &desired, None).tau;
+    assert!((c - d).norm() > 1e-6);
+    assert!(close(
+        &at_rest,
+        &plain.step(&q, &SVector::zeros(), &desired, None).tau,
+        1e-12,
+        1e-12
+    ));
+}

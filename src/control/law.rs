@@ -125,6 +125,26 @@ impl<const N: usize> Default for Output<N> {
     }
 }
 
+/// A deliberate error in the controller's model, for robustness studies (the paper's
+/// simulation #2 and its Monte Carlo runs): added to what the model computes every step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelMismatch<const N: usize> {
+    /// Added to the diagonal of `M(q)` [kg·m² or kg] (the paper: ±7 % of the diagonal at the
+    /// start configuration, as constants).
+    pub mass_diagonal_offset: SVector<f64, N>,
+    /// `C(q, q̇)` is multiplied by this (the paper: 0.7, or 0.9–1.1 at random).
+    pub coriolis_scale: f64,
+}
+
+impl<const N: usize> Default for ModelMismatch<N> {
+    fn default() -> Self {
+        Self {
+            mass_diagonal_offset: SVector::zeros(),
+            coriolis_scale: 1.0,
+        }
+    }
+}
+
 /// `X^{1/2}` of a symmetric positive definite 3×3 matrix.
 fn sqrt_spd(x: &Matrix3<f64>) -> Matrix3<f64> {
     let eig = x.symmetric_eigen();
@@ -139,6 +159,7 @@ pub struct Controller<const N: usize> {
     hierarchy: Hierarchy<N>,
     law: Law,
     min_pivot: f64,
+    mismatch: ModelMismatch<N>,
     sweep: Workspace<f64, N, 1>,
     /// The decoupling of the last step.
     pub decoupling: Decoupling<N>,
@@ -156,6 +177,7 @@ impl<const N: usize> Controller<N> {
             hierarchy,
             law,
             min_pivot: 0.0,
+            mismatch: ModelMismatch::default(),
             sweep: Workspace::new([frame]),
             decoupling: Decoupling::default(),
             output: Output::default(),
@@ -168,6 +190,11 @@ impl<const N: usize> Controller<N> {
     /// the daemon's safety layer turns into a fault.
     pub fn set_min_pivot(&mut self, min_pivot: f64) {
         self.min_pivot = min_pivot.max(0.0);
+    }
+
+    /// Distorts the controller's model from now on (see [`ModelMismatch`]).
+    pub fn set_mismatch(&mut self, mismatch: ModelMismatch<N>) {
+        self.mismatch = mismatch;
     }
 
     /// The controller's model.
@@ -233,6 +260,10 @@ impl<const N: usize> Controller<N> {
         tau_ext: Option<&SVector<f64, N>>,
     ) -> &Output<N> {
         self.model.sweep(q, dq, &mut self.sweep);
+        if self.mismatch != ModelMismatch::default() {
+            self.sweep.mass_matrix += SMatrix::from_diagonal(&self.mismatch.mass_diagonal_offset);
+            self.sweep.coriolis *= self.mismatch.coriolis_scale;
+        }
         let ws = &self.sweep;
         let frame = &ws.frames[0];
         let out = &mut self.output;

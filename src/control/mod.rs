@@ -27,7 +27,7 @@ pub use desired::{DesiredConfig, LevelDesired};
 pub use hierarchy::{
     Damping, GainConfig, Hierarchy, HierarchyConfig, JointRef, Level, LevelConfig,
 };
-pub use law::{Controller, Desired, Law, Output};
+pub use law::{Controller, Desired, Law, ModelMismatch, Output};
 pub use report::{ControlEvaluation, LevelEvaluation};
 pub use task::{Task, orientation_error, wrap_angle};
 
