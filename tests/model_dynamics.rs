@@ -150,7 +150,7 @@ fn check_jacobians<const N: usize>(model: &Model<N>, q: &SVector<f64, N>, dq: &S
         let (lin, ang) = pose_rate_fd(model, q, &e);
         let fd = nalgebra::Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z);
         assert!(
-            close(&jac.column(j).into_owned(), &fd, 1e-8, 1e-10),
+            close(&jac.column(j).into_owned(), &fd, 1e-9, 1e-11),
             "J column {j}: {} vs {fd}",
             jac.column(j)
         );
@@ -167,7 +167,7 @@ fn check_jacobians<const N: usize>(model: &Model<N>, q: &SVector<f64, N>, dq: &S
     let jat = |s: f64| model.frame_jacobian(&(q + dq * s), frame);
     let fd = (-jat(2.0 * h) + jat(h) * 8.0 - jat(-h) * 8.0 + jat(-2.0 * h)) / (12.0 * h);
     assert!(
-        close(&fd, &jac_dot, 1e-7, 1e-9),
+        close(&fd, &jac_dot, 1e-9, 1e-11),
         "J̇ (differences) =\n{fd}\nJ̇ =\n{jac_dot}"
     );
 }
