@@ -517,7 +517,7 @@ fn model_mismatch_matches_a_changed_model() {
     let mut distorted = Controller::new(model.clone(), h.clone(), Law::default());
     distorted.set_mismatch(lwrd::control::ModelMismatch {
         mass_diagonal_offset: offset,
-        coriolis_scale: 1.0,
+        ..Default::default()
     });
     let mut heavier = model.clone();
     let armature: [f64; 7] = std::array::from_fn(|k| model.armature()[k] + offset[k]);
@@ -530,8 +530,8 @@ fn model_mismatch_matches_a_changed_model() {
     // Scaling C changes τ, and only through the velocity-dependent terms.
     let mut scaled = Controller::new(model.clone(), h.clone(), Law::default());
     scaled.set_mismatch(lwrd::control::ModelMismatch {
-        mass_diagonal_offset: SVector::zeros(),
         coriolis_scale: 0.7,
+        ..Default::default()
     });
     let c = scaled.step(&q, &dq, &desired, None).tau;
     let at_rest = scaled.step(&q, &SVector::zeros(), &desired, None).tau;

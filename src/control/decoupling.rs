@@ -3,9 +3,13 @@
 //! With `A = [J_1; …; J_r]` and `G = A M⁻¹ Aᵀ = L D Lᵀ` (`L` block unit lower triangular,
 //! `D` block diagonal):  `B = L⁻¹`, `Λ = D⁻¹`, `J̄ = B A`, `J̄⁻¹ = A⁻¹ L`, `E = Lᵀ`.
 //!
-//! The block factorisation comes from the ordinary Cholesky factor `G = C Cᵀ`: with
-//! `S = blockdiag(C)`, `L = C S⁻¹` and `D = S Sᵀ`, so `B = S C⁻¹` and `Λ = S⁻ᵀ S⁻¹`
-//! (the diagonal blocks of `C⁻¹` are the inverses of those of `C`).
+//! The block factorisation comes from the ordinary (scalar) factorisation
+//! `G = U diag(d) Uᵀ`, `U` unit lower triangular: with `S = blockdiag(U)` (unit lower
+//! triangular blocks), `L = U S⁻¹` and `D = S diag(d) Sᵀ`, so `B = S U⁻¹` and
+//! `Λ = S⁻ᵀ diag(d)⁻¹ S⁻¹` (the diagonal blocks of `U⁻¹` are the inverses of those of `U`).
+//! No square roots are taken, so the factorisation also exists for a controller model whose
+//! `M` is indefinite (deliberate model errors, the paper's simulation #2); the pivots `d`
+//! are then not all positive and [`Decoupling::update`] says so.
 //!
 //! Time derivatives, exactly: `Ġ = Ȧ W ᵀ + W Ȧᵀ − W Ṁ Wᵀ` with `W = A M⁻¹` and
 //! `Ṁ = C_q + C_qᵀ`; `H = B Ġ Bᵀ = X D + Ḋ + (X D)ᵀ` with `X = L⁻¹ L̇` strictly block lower,
@@ -28,10 +32,11 @@ pub struct Decoupling<const N: usize> {
     pub mass_matrix_inverse: SMatrix<f64, N, N>,
     /// `G = A M⁻¹ Aᵀ`.
     pub g: SMatrix<f64, N, N>,
-    /// Lower Cholesky factor of `G` (pivots clamped when regularisation is on).
+    /// Unit lower triangular factor `U` of `G = U diag(d) Uᵀ`.
     pub g_factor: SMatrix<f64, N, N>,
-    /// The pivot `C_jj²` of each row in the Cholesky factorisation of `G`; it tends to zero
-    /// exactly when that row's task becomes singular given the rows above it.
+    /// The pivots `d` (raised to the minimum when regularisation is on): `d_j` tends to zero
+    /// exactly when row `j`'s task becomes singular given the rows above it, and is negative
+    /// only for an indefinite model.
     pub pivots: SVector<f64, N>,
     /// `L` (block unit lower triangular); `E = Lᵀ`.
     pub l: SMatrix<f64, N, N>,
@@ -73,38 +78,37 @@ impl<const N: usize> Default for Decoupling<N> {
     }
 }
 
-/// Lower Cholesky factor of a symmetric matrix with each pivot reported; a pivot below
-/// `min_pivot` is raised to it (`min_pivot = 0`: no regularisation, a non-positive pivot
-/// leaves non-finite values behind). Returns whether every pivot was positive and at or above
+/// `G = U diag(d) Uᵀ` with `U` unit lower triangular, without pivoting. A pivot below
+/// `min_pivot` is raised to it (`min_pivot = 0`: no regularisation; a zero pivot leaves
+/// non-finite values behind). Returns whether every pivot was positive and at or above
 /// `min_pivot`.
-fn cholesky<const N: usize>(
+fn ldlt<const N: usize>(
     g: &SMatrix<f64, N, N>,
     min_pivot: f64,
-    factor: &mut SMatrix<f64, N, N>,
-    pivots: &mut SVector<f64, N>,
+    u: &mut SMatrix<f64, N, N>,
+    d: &mut SVector<f64, N>,
 ) -> bool {
     let mut healthy = true;
-    factor.fill(0.0);
+    u.fill(0.0);
     for j in 0..N {
-        let mut d = g[(j, j)];
+        let mut dj = g[(j, j)];
         for k in 0..j {
-            d -= factor[(j, k)] * factor[(j, k)];
+            dj -= u[(j, k)] * u[(j, k)] * d[k];
         }
-        pivots[j] = d;
-        if !(d > 0.0 && d >= min_pivot) {
+        if !(dj > 0.0 && dj >= min_pivot) {
             healthy = false;
             if min_pivot > 0.0 {
-                d = min_pivot;
+                dj = min_pivot;
             }
         }
-        let c = d.sqrt();
-        factor[(j, j)] = c;
+        d[j] = dj;
+        u[(j, j)] = 1.0;
         for i in j + 1..N {
             let mut s = g[(i, j)];
             for k in 0..j {
-                s -= factor[(i, k)] * factor[(j, k)];
+                s -= u[(i, k)] * u[(j, k)] * d[k];
             }
-            factor[(i, j)] = s / c;
+            u[(i, j)] = s / dj;
         }
     }
     healthy
@@ -113,7 +117,8 @@ fn cholesky<const N: usize>(
 impl<const N: usize> Decoupling<N> {
     /// Computes everything from `A`, `Ȧ` (already in `self.a`, `self.a_dot`) and the
     /// model's `M`, `C`. Returns `false` when `G` was not positive definite (or a pivot fell
-    /// below `min_pivot`): the task set is singular at this state.
+    /// below `min_pivot`): the task set is singular at this state, or the model is not
+    /// physical.
     ///
     /// # Real-time
     /// No allocation; a few dozen N×N products.
@@ -126,11 +131,13 @@ impl<const N: usize> Decoupling<N> {
     ) -> bool {
         let level_of = hierarchy.level_of();
         let (a, a_dot) = (self.a, self.a_dot);
-        let Some(m_chol) = mass_matrix.cholesky() else {
-            self.mu.fill(f64::NAN);
-            return false;
+        // M is positive definite for any physical model; a deliberately wrong one may not be.
+        let m_inv = match mass_matrix.cholesky() {
+            Some(c) => c.inverse(),
+            None => mass_matrix
+                .try_inverse()
+                .unwrap_or_else(|| SMatrix::repeat(f64::NAN)),
         };
-        let m_inv = m_chol.inverse();
         self.mass_matrix_inverse = m_inv;
         let w = a * m_inv;
         self.g = w * a.transpose();
@@ -138,18 +145,18 @@ impl<const N: usize> Decoupling<N> {
         let w_adot_t = w * a_dot.transpose();
         let g_dot = w_adot_t.transpose() + w_adot_t - w * m_dot * w.transpose();
 
-        let healthy = cholesky(&self.g, min_pivot, &mut self.g_factor, &mut self.pivots);
-        let c = &self.g_factor;
-        let c_inv = c
+        let healthy = ldlt(&self.g, min_pivot, &mut self.g_factor, &mut self.pivots);
+        let u = &self.g_factor;
+        let u_inv = u
             .solve_lower_triangular(&SMatrix::identity())
             .unwrap_or_else(|| SMatrix::repeat(f64::NAN));
-        // S = blockdiag(C), S⁻¹ = blockdiag(C⁻¹).
-        let mut s = *c;
-        let mut s_inv = c_inv;
+        // S = blockdiag(U), S⁻¹ = blockdiag(U⁻¹).
+        let mut s = *u;
+        let mut s_inv = u_inv;
         hierarchy.keep_block_diagonal(&mut s);
         hierarchy.keep_block_diagonal(&mut s_inv);
-        self.b = s * c_inv;
-        self.l = c * s_inv;
+        self.b = s * u_inv;
+        self.l = u * s_inv;
         // Both are block unit lower triangular by construction: write the structure exactly
         // so that round-off never couples a level to the ones below it.
         for j in 0..N {
@@ -163,7 +170,8 @@ impl<const N: usize> Decoupling<N> {
                 }
             }
         }
-        self.lambda = s_inv.transpose() * s_inv;
+        let d_inv = SMatrix::from_diagonal(&self.pivots.map(|d| 1.0 / d));
+        self.lambda = s_inv.transpose() * d_inv * s_inv;
 
         let h = self.b * g_dot * self.b.transpose();
         let mut h_lower = h;

@@ -99,7 +99,7 @@ pub struct Output<const N: usize> {
     pub damping: SMatrix<f64, N, N>,
     /// Level energies `V_i = ½ x̃ᵢᵀ K_i x̃_i + ½ ẋ̃ᵢᵀ Λ_i ẋ̃_i` (41) [J], indexed by level.
     pub energy: [f64; N],
-    /// Smallest Cholesky pivot of `G` within each level, indexed by level.
+    /// Smallest pivot of `G = U diag(d) Uᵀ` within each level, indexed by level.
     pub min_pivot: [f64; N],
     /// `false` when `G` lost positive definiteness (or a pivot fell below the configured
     /// minimum): the tasks are singular here and `τ` is not to be trusted.
@@ -129,9 +129,14 @@ impl<const N: usize> Default for Output<N> {
 /// simulation #2 and its Monte Carlo runs): added to what the model computes every step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelMismatch<const N: usize> {
-    /// Added to the diagonal of `M(q)` [kg·m² or kg] (the paper: ±7 % of the diagonal at the
-    /// start configuration, as constants).
+    /// Added to the diagonal of `M(q)` [kg·m² or kg] (the paper's Monte Carlo study: 0–7 % of
+    /// the diagonal at the start configuration, as constants).
     pub mass_diagonal_offset: SVector<f64, N>,
+    /// Relative change `δ` of the diagonal of `M(q)`, applied as the congruence
+    /// `M ← S M S` with `S = diag(√(1 + δ_k))`: the diagonal changes by exactly `δ_k M_kk` and
+    /// `M` stays positive definite (for `δ_k > −1`) however ill-conditioned it is; the
+    /// off-diagonal entries change by the factors `√((1 + δ_i)(1 + δ_j))`. Zero: none.
+    pub mass_diagonal_scale: SVector<f64, N>,
     /// `C(q, q̇)` is multiplied by this (the paper: 0.7, or 0.9–1.1 at random).
     pub coriolis_scale: f64,
 }
@@ -140,6 +145,7 @@ impl<const N: usize> Default for ModelMismatch<N> {
     fn default() -> Self {
         Self {
             mass_diagonal_offset: SVector::zeros(),
+            mass_diagonal_scale: SVector::zeros(),
             coriolis_scale: 1.0,
         }
     }
@@ -184,10 +190,11 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// Opt-in damped fallback near singularities: Cholesky pivots of `G` below `min_pivot`
+    /// Opt-in damped fallback near singularities: pivots of `G`'s factorisation below `min_pivot`
     /// are raised to it, which bounds `Λ` (and the torque) at the price of task accuracy
-    /// there. Off (0) by default: a singular task set then yields a non-finite torque, which
-    /// the daemon's safety layer turns into a fault.
+    /// there. Off (0) by default: near a singular task set `Λ` and the torque grow without
+    /// bound (the daemon's torque limits and error guards catch that), and exactly at one the
+    /// torque is not finite, which the daemon's safety layer turns into a fault.
     pub fn set_min_pivot(&mut self, min_pivot: f64) {
         self.min_pivot = min_pivot.max(0.0);
     }
@@ -261,7 +268,14 @@ impl<const N: usize> Controller<N> {
     ) -> &Output<N> {
         self.model.sweep(q, dq, &mut self.sweep);
         if self.mismatch != ModelMismatch::default() {
-            self.sweep.mass_matrix += SMatrix::from_diagonal(&self.mismatch.mass_diagonal_offset);
+            let s = self.mismatch.mass_diagonal_scale.map(|d| (1.0 + d).sqrt());
+            let m = &mut self.sweep.mass_matrix;
+            for j in 0..N {
+                for i in 0..N {
+                    m[(i, j)] *= s[i] * s[j];
+                }
+            }
+            *m += SMatrix::from_diagonal(&self.mismatch.mass_diagonal_offset);
             self.sweep.coriolis *= self.mismatch.coriolis_scale;
         }
         let ws = &self.sweep;

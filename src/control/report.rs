@@ -46,7 +46,7 @@ pub struct LevelEvaluation {
     pub mu: Vec<Vec<f64>>,
     /// `D_i` as used.
     pub damping: Vec<Vec<f64>>,
-    /// Smallest Cholesky pivot of `G` in this level.
+    /// Smallest pivot of the factorisation of `G` in this level.
     pub min_pivot: f64,
 }
 
