@@ -2,6 +2,7 @@
 //!
 //! - [`model`]: URDF to a fixed-size serial-chain model; kinematics and dynamics.
 //! - [`control`]: task hierarchies and the hierarchical impedance tracking law.
+//! - [`sim`]: the simulated robot: RK4 plant with friction and external loads, `f32` sensor.
 //! - [`demo`]: `lwrd demo`, what runs so far, without hardware.
 //!
 //! The FRI datagrams live in the workspace crate [`fri_protocol`].
@@ -9,5 +10,6 @@
 pub mod control;
 pub mod demo;
 pub mod model;
+pub mod sim;
 
 pub use fri_protocol;

@@ -21,6 +21,7 @@ mod hierarchy;
 mod law;
 mod report;
 mod task;
+mod velocity;
 
 pub use decoupling::Decoupling;
 pub use desired::{DesiredConfig, LevelDesired};
@@ -30,6 +31,7 @@ pub use hierarchy::{
 pub use law::{Controller, Desired, Law, ModelMismatch, Output};
 pub use report::{ControlEvaluation, LevelEvaluation};
 pub use task::{Task, orientation_error, wrap_angle};
+pub use velocity::VelocityEstimator;
 
 /// What can go wrong when configuring a controller. Each variant names the setting.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
