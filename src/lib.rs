@@ -4,12 +4,14 @@
 //! - [`control`]: task hierarchies and the hierarchical impedance tracking law.
 //! - [`sim`]: the simulated robot: RK4 plant with friction and external loads, `f32` sensor.
 //! - [`demo`]: `lwrd demo`, what runs so far, without hardware.
+//! - [`record`]: recording and PNG plots of time series (fonts embedded).
 //!
 //! The FRI datagrams live in the workspace crate [`fri_protocol`].
 
 pub mod control;
 pub mod demo;
 pub mod model;
+pub mod record;
 pub mod sim;
 
 pub use fri_protocol;
