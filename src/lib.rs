@@ -3,6 +3,7 @@
 //! - [`model`]: URDF to a fixed-size serial-chain model; kinematics and dynamics.
 //! - [`control`]: task hierarchies and the hierarchical impedance tracking law.
 //! - [`sim`]: the simulated robot: RK4 plant with friction and external loads, `f32` sensor.
+//! - [`paper`]: the paper's simulations and experiments, reproduced in simulation.
 //! - [`demo`]: `lwrd demo`, what runs so far, without hardware.
 //! - [`record`]: recording and PNG plots of time series (fonts embedded).
 //!
@@ -11,6 +12,7 @@
 pub mod control;
 pub mod demo;
 pub mod model;
+pub mod paper;
 pub mod record;
 pub mod sim;
 

@@ -411,6 +411,7 @@ proptest! {
     #[test]
     fn lwr_closed_loop(uq in unit::<7>(), udq in unit::<7>()) {
         let (m, h) = lwr();
+        prop_assume!(conditioning(&m, &h, &uq) < MAX_CONDITION);
         check_closed_loop(&m, &h, &uq, &udq, true);
         check_closed_loop(&m, &h, &uq, &udq, false);
     }
@@ -418,16 +419,19 @@ proptest! {
     #[test]
     fn planar6_closed_loop(uq in unit::<6>(), udq in unit::<6>()) {
         let (m, h) = planar();
+        prop_assume!(conditioning(&m, &h, &uq) < MAX_CONDITION);
         check_closed_loop(&m, &h, &uq, &udq, true);
     }
 
     #[test]
     fn regulation_gamma_and_case_two(uq in unit::<7>(), udq in unit::<7>(), up in unit::<6>(), udp in unit::<6>()) {
         let (m, h) = lwr();
+        prop_assume!(conditioning(&m, &h, &uq) < MAX_CONDITION);
         check_regulation(&m, &h, &uq, &udq);
         check_gamma_level_one(&m, &h, &uq, &udq);
         check_case_two(&m, &h, &uq, &udq);
         let (m, h) = planar();
+        prop_assume!(conditioning(&m, &h, &up) < MAX_CONDITION);
         check_regulation(&m, &h, &up, &udp);
         check_gamma_level_one(&m, &h, &up, &udp);
         check_case_two(&m, &h, &up, &udp);

@@ -1,0 +1,335 @@
+//! Running scenarios and writing what they produce: one CSV time series per run, a JSON
+//! summary, and PNG plots of the task errors and level energies per level (like the paper's
+//! Figs. 10–16, 19, 20); for the Monte Carlo study, the per-draw summaries and the
+//! distribution of the maximum errors per level (like Fig. 13).
+
+use super::run::{Outcome, Run, RunSummary};
+use super::{PaperError, Setup, montecarlo_runs};
+use crate::record::plot::{Figure, Panel, Series, write_png};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::path::Path;
+
+/// The runs of one scenario, simulated.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// Scenario name, e.g. `sim3`.
+    pub scenario: String,
+    /// Level names, highest priority first.
+    pub levels: Vec<String>,
+    /// Time intervals in which disturbances act (shaded in the plots).
+    pub disturbances: Vec<(f64, f64)>,
+    /// One outcome per run.
+    pub outcomes: Vec<Outcome>,
+}
+
+impl Report {
+    /// Simulates `runs` (in parallel) into a report.
+    ///
+    /// # Errors
+    /// The first run that fails.
+    pub fn simulate<const N: usize>(scenario: &str, runs: Vec<Run<N>>) -> Result<Self, PaperError> {
+        let levels = runs
+            .first()
+            .map(|r| {
+                r.controller
+                    .hierarchy()
+                    .levels()
+                    .iter()
+                    .map(|l| l.name.clone())
+                    .collect()
+            })
+            .unwrap_or_default();
+        let mut disturbances: Vec<(f64, f64)> = runs
+            .first()
+            .map(|r| r.plant.loads().iter().map(|l| (l.start, l.end)).collect())
+            .unwrap_or_default();
+        disturbances.dedup();
+        let outcomes = runs
+            .into_par_iter()
+            .map(Run::simulate)
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            scenario: scenario.to_owned(),
+            levels,
+            disturbances,
+            outcomes,
+        })
+    }
+
+    /// The summaries, in run order.
+    pub fn summaries(&self) -> Vec<&RunSummary> {
+        self.outcomes.iter().map(|o| &o.summary).collect()
+    }
+
+    /// The summary of the run labelled `label`.
+    pub fn summary(&self, label: &str) -> Option<&RunSummary> {
+        self.outcomes
+            .iter()
+            .map(|o| &o.summary)
+            .find(|s| s.label == label)
+    }
+}
+
+fn output_error(path: &Path, e: impl std::fmt::Display) -> PaperError {
+    PaperError::Output {
+        path: path.to_owned(),
+        message: e.to_string(),
+    }
+}
+
+/// A file name from a run label: `feedback linearisation, 95 %` → `feedback-linearisation-95`.
+fn slug(label: &str) -> String {
+    let mut s = String::new();
+    for c in label.chars() {
+        if c.is_ascii_alphanumeric() {
+            s.push(c.to_ascii_lowercase());
+        } else if !s.ends_with('-') && !s.is_empty() {
+            s.push('-');
+        }
+    }
+    s.trim_end_matches('-').to_owned()
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<(), PaperError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| output_error(path, e))?;
+    std::fs::write(path, text + "\n").map_err(|e| output_error(path, e))
+}
+
+/// Writes `report` into `dir`: `summary.json`, one `<run>.csv` per run (time, error norm
+/// and energy per level, the stacked errors and the torques, at most one row per
+/// millisecond), `errors.png` and `energies.png` (from every step).
+///
+/// # Errors
+/// [`PaperError::Output`] naming the file that could not be written.
+pub fn write_report(report: &Report, dir: &Path) -> Result<(), PaperError> {
+    std::fs::create_dir_all(dir).map_err(|e| output_error(dir, e))?;
+    #[derive(Serialize)]
+    struct Summary<'a> {
+        scenario: &'a str,
+        runs: Vec<&'a RunSummary>,
+    }
+    write_json(
+        &dir.join("summary.json"),
+        &Summary {
+            scenario: &report.scenario,
+            runs: report.summaries(),
+        },
+    )?;
+    for outcome in &report.outcomes {
+        let path = dir.join(format!("{}.csv", slug(&outcome.summary.label)));
+        let mut w = csv::Writer::from_path(&path).map_err(|e| output_error(&path, e))?;
+        let trace = &outcome.trace;
+        let r = report.levels.len();
+        let n = trace.components.first().map_or(0, Vec::len);
+        let mut header = vec!["t".to_owned()];
+        header.extend((1..=r).map(|i| format!("error_{i}")));
+        header.extend((1..=r).map(|i| format!("energy_{i}")));
+        header.extend((0..n).map(|k| format!("x_err_{k}")));
+        header.extend((1..=n).map(|k| format!("tau_{k}")));
+        w.write_record(&header)
+            .map_err(|e| output_error(&path, e))?;
+        let period = trace.t.get(1).map_or(1e-3, |t1| t1 - trace.t[0]);
+        let every = ((1e-3 / period).round() as usize).max(1);
+        for (s, t) in trace.t.iter().enumerate().step_by(every) {
+            let mut row = vec![t.to_string()];
+            row.extend(trace.error.iter().map(|e| e[s].to_string()));
+            row.extend(trace.energy.iter().map(|e| e[s].to_string()));
+            row.extend(trace.components[s].iter().map(f64::to_string));
+            row.extend(trace.tau[s].iter().map(f64::to_string));
+            w.write_record(&row).map_err(|e| output_error(&path, e))?;
+        }
+        w.flush().map_err(|e| output_error(&path, e))?;
+    }
+    for (file, what, log_y) in [
+        ("errors.png", "error", false),
+        ("energies.png", "energy", true),
+    ] {
+        let panels = report
+            .levels
+            .iter()
+            .enumerate()
+            .map(|(i, name)| {
+                let unit = report
+                    .outcomes
+                    .first()
+                    .map_or("", |o| o.summary.levels[i].unit);
+                Panel {
+                    title: format!("level {}: {name}", i + 1),
+                    y_label: if log_y {
+                        "energy [J]".to_owned()
+                    } else {
+                        format!("error [{unit}]")
+                    },
+                    series: report
+                        .outcomes
+                        .iter()
+                        .map(|o| {
+                            let y = if log_y {
+                                &o.trace.energy[i]
+                            } else {
+                                &o.trace.error[i]
+                            };
+                            Series::new(o.summary.label.clone(), o.trace.t.clone(), y.clone())
+                        })
+                        .collect(),
+                    shaded: report.disturbances.clone(),
+                    hlines: Vec::new(),
+                    log_y,
+                }
+            })
+            .collect();
+        let figure = Figure {
+            title: format!("{}: task {what} per level", report.scenario),
+            x_label: "time [s]".to_owned(),
+            panels,
+        };
+        let path = dir.join(file);
+        write_png(&figure, &path, 1000, 180).map_err(|e| output_error(&path, e))?;
+    }
+    Ok(())
+}
+
+/// Aggregates of one controller over the Monte Carlo draws, per level.
+#[derive(Debug, Clone, Serialize)]
+pub struct MonteCarloSummary {
+    /// The controller's label.
+    pub label: String,
+    /// Level names.
+    pub levels: Vec<String>,
+    /// Mean over the draws of each draw's mean error.
+    pub average_error: Vec<f64>,
+    /// Mean over the draws of each draw's maximum error.
+    pub mean_max_error: Vec<f64>,
+    /// Largest error over all draws.
+    pub max_error: Vec<f64>,
+}
+
+/// The Monte Carlo study.
+#[derive(Debug, Clone, Serialize)]
+pub struct MonteCarloReport {
+    /// Draws simulated (each with both controllers).
+    pub draws: usize,
+    /// The seed: the same seed gives the same draws.
+    pub seed: u64,
+    /// Simulated time per run [s].
+    pub duration: f64,
+    /// Per controller.
+    pub controllers: Vec<MonteCarloSummary>,
+    /// Every run's summary, draw by draw.
+    pub runs: Vec<[RunSummary; 2]>,
+}
+
+/// Runs the Monte Carlo study: `draws` random model errors and frictions (see
+/// [`super::montecarlo_draw`]), each with the proposed controller and feedback
+/// linearisation, on every core; `progress` shows a progress bar on the terminal.
+///
+/// # Errors
+/// The first run that fails.
+pub fn montecarlo(
+    setup: &Setup,
+    draws: usize,
+    seed: u64,
+    duration: f64,
+    progress: bool,
+) -> Result<MonteCarloReport, PaperError> {
+    let bar = if progress {
+        indicatif::ProgressBar::new(draws as u64).with_style(
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{bar:40}] {pos}/{len} draws, {elapsed} elapsed, {eta} left",
+            )
+            .expect("a valid template"),
+        )
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_message("Monte Carlo");
+    let runs = (0..draws as u64)
+        .into_par_iter()
+        .map(|index| {
+            let [a, b] = montecarlo_runs(setup, seed, index, duration)?;
+            let pair = [a.simulate()?.summary, b.simulate()?.summary];
+            bar.inc(1);
+            Ok(pair)
+        })
+        .collect::<Result<Vec<_>, PaperError>>()?;
+    bar.finish_and_clear();
+    let controllers = (0..2)
+        .map(|c| {
+            let first = &runs[0][c];
+            let r = first.levels.len();
+            let n = runs.len() as f64;
+            MonteCarloSummary {
+                label: first.label.clone(),
+                levels: first.levels.iter().map(|l| l.name.clone()).collect(),
+                average_error: (0..r)
+                    .map(|i| runs.iter().map(|p| p[c].levels[i].mean_error).sum::<f64>() / n)
+                    .collect(),
+                mean_max_error: (0..r)
+                    .map(|i| runs.iter().map(|p| p[c].levels[i].max_error).sum::<f64>() / n)
+                    .collect(),
+                max_error: (0..r)
+                    .map(|i| {
+                        runs.iter()
+                            .map(|p| p[c].levels[i].max_error)
+                            .fold(0.0, f64::max)
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    Ok(MonteCarloReport {
+        draws,
+        seed,
+        duration,
+        controllers,
+        runs,
+    })
+}
+
+/// Writes the Monte Carlo study into `dir`: `summary.json` (aggregates and every draw) and
+/// `max-errors.png` (each level's maximum error per draw, draws sorted, per controller).
+///
+/// # Errors
+/// [`PaperError::Output`] naming the file.
+pub fn write_montecarlo(report: &MonteCarloReport, dir: &Path) -> Result<(), PaperError> {
+    std::fs::create_dir_all(dir).map_err(|e| output_error(dir, e))?;
+    write_json(&dir.join("summary.json"), report)?;
+    let Some(first) = report.controllers.first() else {
+        return Ok(());
+    };
+    let panels = first
+        .levels
+        .iter()
+        .enumerate()
+        .map(|(i, name)| Panel {
+            title: format!("level {}: {name}", i + 1),
+            y_label: format!("max error [{}]", report.runs[0][0].levels[i].unit),
+            series: (0..2)
+                .map(|c| {
+                    let mut y: Vec<f64> = report
+                        .runs
+                        .iter()
+                        .map(|p| p[c].levels[i].max_error)
+                        .collect();
+                    y.sort_by(f64::total_cmp);
+                    let t = (0..y.len()).map(|k| k as f64).collect();
+                    Series::new(report.controllers[c].label.clone(), t, y)
+                })
+                .collect(),
+            shaded: Vec::new(),
+            hlines: Vec::new(),
+            log_y: false,
+        })
+        .collect();
+    let figure = Figure {
+        title: format!(
+            "Monte Carlo: maximum task error per level over {} draws",
+            report.draws
+        ),
+        x_label: "draws, sorted by their maximum error".to_owned(),
+        panels,
+    };
+    let path = dir.join("max-errors.png");
+    write_png(&figure, &path, 1000, 180).map_err(|e| output_error(&path, e))
+}
