@@ -200,9 +200,16 @@ impl<const N: usize> Model<N> {
         tau
     }
 
-    /// Forward dynamics: `q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − g(q))` [rad/s², m/s²], by RNEA for the
-    /// bias and a Cholesky factorisation of `M`. `None` if `M` is not positive definite (a
-    /// model without mass on some joint).
+    /// Forward dynamics: `q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − g(q))` [rad/s², m/s²] by the
+    /// articulated-body algorithm (Featherstone), O(N), armature included. `None` if an
+    /// articulated inertia about a joint axis is not positive (a model without mass or
+    /// inertia on some joint).
+    ///
+    /// In base-frame Plücker coordinates: outwards the bias forces `p_k = V_k ×* I_k V_k`;
+    /// inwards `U_k = I^A_k S_k`, `D_k = S_kᵀ U_k + a_k`, `u_k = τ_k − S_kᵀ p^A_k`, handing
+    /// `I^A_k − U_k U_kᵀ / D_k` and `p^A_k + I^a_k c_k + U_k u_k / D_k` to the parent
+    /// (`c_k = Ṡ_k q̇_k`); outwards again `q̈_k = (u_k − U_kᵀ (A_{k−1} + c_k)) / D_k` from
+    /// the base acceleration `(0, −g)`.
     ///
     /// # Real-time
     /// No allocation.
@@ -212,8 +219,64 @@ impl<const N: usize> Model<N> {
         dq: &SVector<T, N>,
         tau: &SVector<T, N>,
     ) -> Option<SVector<T, N>> {
-        let bias = self.rnea(q, dq, &SVector::zeros());
-        let cholesky = self.mass_matrix(q).cholesky()?;
-        Some(cholesky.solve(&(tau - bias)))
+        type Vector6<T> = nalgebra::Vector6<T>;
+        let six = |m: &Motion<T>| {
+            Vector6::new(
+                m.angular.x,
+                m.angular.y,
+                m.angular.z,
+                m.linear.x,
+                m.linear.y,
+                m.linear.z,
+            )
+        };
+        let kin = self.kinematics(q, dq);
+        let mut inertia = [nalgebra::Matrix6::<T>::zeros(); N];
+        let mut bias = [Vector6::<T>::zeros(); N];
+        for k in 0..N {
+            let body = self.world_inertia(k, &kin.body_pose[k]);
+            let v = &kin.velocity[k];
+            let p = v.cross_force(&body.apply(v));
+            bias[k] = Vector6::new(
+                p.moment.x, p.moment.y, p.moment.z, p.force.x, p.force.y, p.force.z,
+            );
+            let h = body.first_moment.cross_matrix();
+            let ia = &mut inertia[k];
+            ia.fixed_view_mut::<3, 3>(0, 0).copy_from(&body.rotational);
+            ia.fixed_view_mut::<3, 3>(0, 3).copy_from(&h);
+            ia.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-h));
+            ia.fixed_view_mut::<3, 3>(3, 3)
+                .copy_from(&(nalgebra::Matrix3::identity() * body.mass));
+        }
+        let mut u_axis = [Vector6::<T>::zeros(); N];
+        let mut d = [T::zero(); N];
+        let mut u = [T::zero(); N];
+        for k in (0..N).rev() {
+            let s = six(&kin.axis[k]);
+            let uk = inertia[k] * s;
+            let dk = s.dot(&uk) + real::<T>(self.armature[k]);
+            if !(dk > T::zero()) {
+                return None;
+            }
+            u_axis[k] = uk;
+            d[k] = dk;
+            u[k] = tau[k] - s.dot(&bias[k]);
+            if k > 0 {
+                let c = six(&kin.axis_dot[k]) * dq[k];
+                let ia = inertia[k] - uk * uk.transpose() / dk;
+                let pa = bias[k] + ia * c + uk * (u[k] / dk);
+                inertia[k - 1] += ia;
+                bias[k - 1] += pa;
+            }
+        }
+        let mut ddq = SVector::<T, N>::zeros();
+        let mut a = six(&self.gravity_acceleration::<T>());
+        for k in 0..N {
+            let s = six(&kin.axis[k]);
+            a += six(&kin.axis_dot[k]) * dq[k];
+            ddq[k] = (u[k] - u_axis[k].dot(&a)) / d[k];
+            a += s * ddq[k];
+        }
+        Some(ddq)
     }
 }
