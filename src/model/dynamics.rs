@@ -255,7 +255,8 @@ impl<const N: usize> Model<N> {
             let s = six(&kin.axis[k]);
             let uk = inertia[k] * s;
             let dk = s.dot(&uk) + real::<T>(self.armature[k]);
-            if !(dk > T::zero()) {
+            // Not positive (or NaN): no articulated inertia about this axis.
+            if dk.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
                 return None;
             }
             u_axis[k] = uk;
