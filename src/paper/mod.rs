@@ -16,7 +16,8 @@ mod trajectory;
 
 pub use lwr::{Q0 as LWR_Q0, exp1 as lwr_exp1, exp2 as lwr_exp2, exp2_loads as lwr_exp2_loads};
 pub use output::{
-    MonteCarloReport, MonteCarloSummary, Report, montecarlo, write_montecarlo, write_report,
+    MonteCarloReport, MonteCarloSummary, Report, WindowPeaks, montecarlo, write_montecarlo,
+    write_report,
 };
 pub use planar::{
     desired_start as planar_desired_start, montecarlo_draw, montecarlo_runs, sim1, sim1_start,

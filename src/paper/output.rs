@@ -31,30 +31,15 @@ impl Report {
     pub fn simulate<const N: usize>(scenario: &str, runs: Vec<Run<N>>) -> Result<Self, PaperError> {
         let levels = runs
             .first()
-            .map(|r| {
-                r.controller
-                    .hierarchy()
-                    .levels()
-                    .iter()
-                    .map(|l| l.name.clone())
-                    .collect()
-            })
+            .map(|r| r.controller.hierarchy().levels().iter().map(|l| l.name.clone()).collect())
             .unwrap_or_default();
         let mut disturbances: Vec<(f64, f64)> = runs
             .first()
             .map(|r| r.plant.loads().iter().map(|l| (l.start, l.end)).collect())
             .unwrap_or_default();
         disturbances.dedup();
-        let outcomes = runs
-            .into_par_iter()
-            .map(Run::simulate)
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(Self {
-            scenario: scenario.to_owned(),
-            levels,
-            disturbances,
-            outcomes,
-        })
+        let outcomes = runs.into_par_iter().map(Run::simulate).collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { scenario: scenario.to_owned(), levels, disturbances, outcomes })
     }
 
     /// The summaries, in run order.
@@ -62,20 +47,46 @@ impl Report {
         self.outcomes.iter().map(|o| &o.summary).collect()
     }
 
+    /// Peak level energies inside each disturbance window, per run.
+    pub fn window_peaks(&self) -> Vec<WindowPeaks> {
+        self.disturbances
+            .iter()
+            .map(|&(start, end)| WindowPeaks {
+                start,
+                end,
+                peak_energy: self
+                    .outcomes
+                    .iter()
+                    .map(|o| {
+                        let peaks = o
+                            .trace
+                            .energy
+                            .iter()
+                            .map(|e| {
+                                o.trace
+                                    .t
+                                    .iter()
+                                    .zip(e)
+                                    .filter(|(t, _)| (start..end).contains(*t))
+                                    .map(|(_, v)| *v)
+                                    .fold(0.0, f64::max)
+                            })
+                            .collect();
+                        (o.summary.label.clone(), peaks)
+                    })
+                    .collect(),
+            })
+            .collect()
+    }
+
     /// The summary of the run labelled `label`.
     pub fn summary(&self, label: &str) -> Option<&RunSummary> {
-        self.outcomes
-            .iter()
-            .map(|o| &o.summary)
-            .find(|s| s.label == label)
+        self.outcomes.iter().map(|o| &o.summary).find(|s| s.label == label)
     }
 }
 
 fn output_error(path: &Path, e: impl std::fmt::Display) -> PaperError {
-    PaperError::Output {
-        path: path.to_owned(),
-        message: e.to_string(),
-    }
+    PaperError::Output { path: path.to_owned(), message: e.to_string() }
 }
 
 /// A file name from a run label: `feedback linearisation, 95 %` → `feedback-linearisation-95`.
@@ -108,14 +119,14 @@ pub fn write_report(report: &Report, dir: &Path) -> Result<(), PaperError> {
     struct Summary<'a> {
         scenario: &'a str,
         runs: Vec<&'a RunSummary>,
+        disturbances: Vec<WindowPeaks>,
     }
-    write_json(
-        &dir.join("summary.json"),
-        &Summary {
-            scenario: &report.scenario,
-            runs: report.summaries(),
-        },
-    )?;
+    let summary = Summary {
+        scenario: &report.scenario,
+        runs: report.summaries(),
+        disturbances: report.window_peaks(),
+    };
+    write_json(&dir.join("summary.json"), &summary)?;
     for outcome in &report.outcomes {
         let path = dir.join(format!("{}.csv", slug(&outcome.summary.label)));
         let mut w = csv::Writer::from_path(&path).map_err(|e| output_error(&path, e))?;
@@ -127,8 +138,7 @@ pub fn write_report(report: &Report, dir: &Path) -> Result<(), PaperError> {
         header.extend((1..=r).map(|i| format!("energy_{i}")));
         header.extend((0..n).map(|k| format!("x_err_{k}")));
         header.extend((1..=n).map(|k| format!("tau_{k}")));
-        w.write_record(&header)
-            .map_err(|e| output_error(&path, e))?;
+        w.write_record(&header).map_err(|e| output_error(&path, e))?;
         let period = trace.t.get(1).map_or(1e-3, |t1| t1 - trace.t[0]);
         let every = ((1e-3 / period).round() as usize).max(1);
         for (s, t) in trace.t.iter().enumerate().step_by(every) {
@@ -141,19 +151,13 @@ pub fn write_report(report: &Report, dir: &Path) -> Result<(), PaperError> {
         }
         w.flush().map_err(|e| output_error(&path, e))?;
     }
-    for (file, what, log_y) in [
-        ("errors.png", "error", false),
-        ("energies.png", "energy", true),
-    ] {
+    for (file, what, log_y) in [("errors.png", "error", false), ("energies.png", "energy", true)] {
         let panels = report
             .levels
             .iter()
             .enumerate()
             .map(|(i, name)| {
-                let unit = report
-                    .outcomes
-                    .first()
-                    .map_or("", |o| o.summary.levels[i].unit);
+                let unit = report.outcomes.first().map_or("", |o| o.summary.levels[i].unit);
                 Panel {
                     title: format!("level {}: {name}", i + 1),
                     y_label: if log_y {
@@ -165,11 +169,7 @@ pub fn write_report(report: &Report, dir: &Path) -> Result<(), PaperError> {
                         .outcomes
                         .iter()
                         .map(|o| {
-                            let y = if log_y {
-                                &o.trace.energy[i]
-                            } else {
-                                &o.trace.error[i]
-                            };
+                            let y = if log_y { &o.trace.energy[i] } else { &o.trace.error[i] };
                             Series::new(o.summary.label.clone(), o.trace.t.clone(), y.clone())
                         })
                         .collect(),
@@ -188,6 +188,17 @@ pub fn write_report(report: &Report, dir: &Path) -> Result<(), PaperError> {
         write_png(&figure, &path, 1000, 180).map_err(|e| output_error(&path, e))?;
     }
     Ok(())
+}
+
+/// The level energies' peaks while one disturbance acts.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct WindowPeaks {
+    /// Start of the window [s].
+    pub start: f64,
+    /// End of the window [s].
+    pub end: f64,
+    /// Per run (label): the peak energy of each level in the window [J].
+    pub peak_energy: Vec<(String, Vec<f64>)>,
 }
 
 /// Aggregates of one controller over the Monte Carlo draws, per level.
@@ -269,22 +280,12 @@ pub fn montecarlo(
                     .map(|i| runs.iter().map(|p| p[c].levels[i].max_error).sum::<f64>() / n)
                     .collect(),
                 max_error: (0..r)
-                    .map(|i| {
-                        runs.iter()
-                            .map(|p| p[c].levels[i].max_error)
-                            .fold(0.0, f64::max)
-                    })
+                    .map(|i| runs.iter().map(|p| p[c].levels[i].max_error).fold(0.0, f64::max))
                     .collect(),
             }
         })
         .collect();
-    Ok(MonteCarloReport {
-        draws,
-        seed,
-        duration,
-        controllers,
-        runs,
-    })
+    Ok(MonteCarloReport { draws, seed, duration, controllers, runs })
 }
 
 /// Writes the Monte Carlo study into `dir`: `summary.json` (aggregates and every draw) and
@@ -307,11 +308,8 @@ pub fn write_montecarlo(report: &MonteCarloReport, dir: &Path) -> Result<(), Pap
             y_label: format!("max error [{}]", report.runs[0][0].levels[i].unit),
             series: (0..2)
                 .map(|c| {
-                    let mut y: Vec<f64> = report
-                        .runs
-                        .iter()
-                        .map(|p| p[c].levels[i].max_error)
-                        .collect();
+                    let mut y: Vec<f64> =
+                        report.runs.iter().map(|p| p[c].levels[i].max_error).collect();
                     y.sort_by(f64::total_cmp);
                     let t = (0..y.len()).map(|k| k as f64).collect();
                     Series::new(report.controllers[c].label.clone(), t, y)
@@ -323,10 +321,7 @@ pub fn write_montecarlo(report: &MonteCarloReport, dir: &Path) -> Result<(), Pap
         })
         .collect();
     let figure = Figure {
-        title: format!(
-            "Monte Carlo: maximum task error per level over {} draws",
-            report.draws
-        ),
+        title: format!("Monte Carlo: maximum task error per level over {} draws", report.draws),
         x_label: "draws, sorted by their maximum error".to_owned(),
         panels,
     };
