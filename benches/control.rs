@@ -18,14 +18,10 @@ const Q0: [f64; 7] = [-0.7, -0.554, 0.22, 1.45, -0.24, -1.1, 0.4];
 const DQ: [f64; 7] = [0.3, -0.2, 0.5, 0.1, -0.4, 0.6, 0.2];
 
 fn controller<const N: usize>(file: &str, law: Law) -> Controller<N> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("config")
-        .join(file);
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config").join(file);
     let config = HierarchyConfig::load(&path).expect("the shipped hierarchy loads");
-    let model: Model<N> = ModelConfig::load(config.model.as_ref().unwrap())
-        .unwrap()
-        .build()
-        .unwrap();
+    let model: Model<N> =
+        ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
     let hierarchy = Hierarchy::new(&config, &model).unwrap();
     Controller::new(model, hierarchy, law)
 }
@@ -35,19 +31,8 @@ fn bench_lwr(c: &mut Criterion) {
     let mut group = c.benchmark_group("control_lwr");
     for (name, law) in [
         ("step", Law::default()),
-        (
-            "step_case2",
-            Law::Hierarchical {
-                gamma: true,
-                compensate_external: true,
-            },
-        ),
-        (
-            "step_feedback_linearisation",
-            Law::FeedbackLinearisation {
-                external_feedback: 1.0,
-            },
-        ),
+        ("step_case2", Law::Hierarchical { gamma: true, compensate_external: true }),
+        ("step_feedback_linearisation", Law::FeedbackLinearisation { external_feedback: 1.0 }),
     ] {
         let mut ctrl = controller::<7>("hierarchy-lwr.toml", law);
         let mut desired = ctrl.hold(&q);
@@ -56,12 +41,8 @@ fn bench_lwr(c: &mut Criterion) {
         let tau_ext = SVector::from_element(0.3);
         group.bench_function(name, |b| {
             b.iter(|| {
-                let out = ctrl.step(
-                    black_box(&q),
-                    black_box(&dq),
-                    black_box(&desired),
-                    Some(&tau_ext),
-                );
+                let out =
+                    ctrl.step(black_box(&q), black_box(&dq), black_box(&desired), Some(&tau_ext));
                 black_box(out.tau);
             })
         });

@@ -23,9 +23,7 @@ const DDQ: [f64; 7] = [1.0, -2.0, 0.5, 0.7, -1.5, 2.0, -0.3];
 const TAU: [f64; 7] = [2.0, 25.0, 1.5, -10.0, 0.5, 0.2, 0.05];
 
 fn load<const N: usize>(file: &str) -> Model<N> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("models")
-        .join(file);
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models").join(file);
     Model::from_urdf_file(&path).expect("the shipped URDF loads")
 }
 
@@ -56,15 +54,11 @@ fn bench_lwr(c: &mut Criterion) {
             black_box(&kin);
         })
     });
-    group.bench_function("mass_matrix", |b| {
-        b.iter(|| model.mass_matrix(black_box(&q)))
-    });
+    group.bench_function("mass_matrix", |b| b.iter(|| model.mass_matrix(black_box(&q))));
     group.bench_function("coriolis_matrix", |b| {
         b.iter(|| model.coriolis_matrix(black_box(&q), black_box(&dq)))
     });
-    group.bench_function("gravity_torque", |b| {
-        b.iter(|| model.gravity_torque(black_box(&q)))
-    });
+    group.bench_function("gravity_torque", |b| b.iter(|| model.gravity_torque(black_box(&q))));
     group.bench_function("rnea", |b| {
         b.iter(|| model.rnea(black_box(&q), black_box(&dq), black_box(&ddq)))
     });

@@ -24,11 +24,7 @@ fn f32s<const N: usize>(v: &SVector<f64, N>) -> [f32; N] {
 }
 
 fn show(values: &[f32]) -> String {
-    values
-        .iter()
-        .map(|v| format!("{v:9.4}"))
-        .collect::<Vec<_>>()
-        .join(" ")
+    values.iter().map(|v| format!("{v:9.4}")).collect::<Vec<_>>().join(" ")
 }
 
 /// Runs the demo on the model of `config` (a 7-joint LWR).
@@ -43,10 +39,7 @@ pub fn run(config: &ModelConfig) -> Result<(), Box<dyn Error>> {
     model.sweep(&q, &SVector::zeros(), &mut ws);
     let tcp_state = &ws.frames[0];
 
-    let mut msr = MsrDatagram {
-        header: Header::msr(4711, 0),
-        ..MsrDatagram::default()
-    };
+    let mut msr = MsrDatagram { header: Header::msr(4711, 0), ..MsrDatagram::default() };
     msr.interface.state = FriState::Monitor;
     msr.interface.quality = Quality::Perfect;
     msr.interface.desired_msr_sample_time = 0.001;
@@ -152,11 +145,7 @@ pub fn run(config: &ModelConfig) -> Result<(), Box<dyn Error>> {
         "  header        sendSeq {} reflSeq {} (= the measurement's sendSeq) id {:#06x}",
         back.header.send_seq_count, back.header.refl_seq_count, back.header.datagram_id
     );
-    println!(
-        "  cmdFlags      {:?} ({:#06x})",
-        back.command.flags,
-        back.command.flags.bits()
-    );
+    println!("  cmdFlags      {:?} ({:#06x})", back.command.flags, back.command.flags.bits());
     println!(
         "  jntPos        [rad]  {}  (mirrors cmdJntPos + offset)",
         show(&back.command.jnt_pos)

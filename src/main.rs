@@ -96,12 +96,7 @@ enum ControlCommand {
         #[arg(long)]
         model: Option<PathBuf>,
         /// Joint positions [rad or m], comma separated.
-        #[arg(
-            long,
-            value_delimiter = ',',
-            allow_hyphen_values = true,
-            required = true
-        )]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
         q: Vec<f64>,
         /// Joint velocities (default zero).
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
@@ -160,12 +155,7 @@ enum ModelCommand {
         #[command(flatten)]
         source: ModelSource,
         /// Joint positions [rad or m], comma separated.
-        #[arg(
-            long,
-            value_delimiter = ',',
-            allow_hyphen_values = true,
-            required = true
-        )]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
         q: Vec<f64>,
         /// Joint velocities [rad/s or m/s] (default zero).
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
@@ -213,11 +203,8 @@ impl ModelSource {
                 .map_err(|_| format!("--gravity needs 3 values x,y,z, got {}", g.len()))?;
         }
         if let Some(a) = &self.armature {
-            config.armature = if a.len() == 1 {
-                Armature::Uniform(a[0])
-            } else {
-                Armature::PerJoint(a.clone())
-            };
+            config.armature =
+                if a.len() == 1 { Armature::Uniform(a[0]) } else { Armature::PerJoint(a.clone()) };
         }
         Ok(config)
     }
@@ -369,10 +356,7 @@ impl WithModel for ControlEval {
 fn print_summaries<'a>(runs: impl IntoIterator<Item = &'a lwrd::paper::RunSummary>) {
     for run in runs {
         println!("{}", run.label);
-        println!(
-            "  {:<22} {:>12} {:>12} {:>12}",
-            "level", "max error", "mean error", "peak V [J]"
-        );
+        println!("  {:<22} {:>12} {:>12} {:>12}", "level", "max error", "mean error", "peak V [J]");
         for l in &run.levels {
             println!(
                 "  {:<22} {:>9.3e} {:<2} {:>9.3e} {:<2} {:>12.3e}",
@@ -396,9 +380,7 @@ fn paper(
     use lwrd::paper;
     let mut setup = paper::Setup::new(&config_dir)?;
     setup.substeps = substeps;
-    let name = format!("{scenario:?}")
-        .to_lowercase()
-        .replace("lwrexp", "lwr-exp");
+    let name = format!("{scenario:?}").to_lowercase().replace("lwrexp", "lwr-exp");
     let dir = out.unwrap_or_else(|| PathBuf::from("out/paper").join(&name));
     if let Some(d) = duration.filter(|d| !(d.is_finite() && *d > 0.0)) {
         return Err(format!("--duration must be a positive number of seconds, got {d}").into());
@@ -447,41 +429,19 @@ fn paper(
         paper::write_report(&report, &dir)?;
         print_summaries(report.summaries());
     }
-    println!(
-        "wrote {} in {:.1} s",
-        dir.display(),
-        started.elapsed().as_secs_f64()
-    );
+    println!("wrote {} in {:.1} s", dir.display(), started.elapsed().as_secs_f64());
     Ok(())
 }
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { config } => lwrd::demo::run(&ModelConfig::load(&config)?),
+        Command::Model { command: ModelCommand::Info { urdf, source, json } } => {
+            dispatch(&source.config(urdf)?, Info { json })
+        }
         Command::Model {
-            command: ModelCommand::Info { urdf, source, json },
-        } => dispatch(&source.config(urdf)?, Info { json }),
-        Command::Model {
-            command:
-                ModelCommand::Eval {
-                    urdf,
-                    source,
-                    q,
-                    dq,
-                    ddq,
-                    frame,
-                    pretty,
-                },
-        } => dispatch(
-            &source.config(urdf)?,
-            Eval {
-                q,
-                dq,
-                ddq,
-                frame,
-                pretty,
-            },
-        ),
+            command: ModelCommand::Eval { urdf, source, q, dq, ddq, frame, pretty },
+        } => dispatch(&source.config(urdf)?, Eval { q, dq, ddq, frame, pretty }),
         Command::Control {
             command:
                 ControlCommand::Eval {
@@ -518,29 +478,12 @@ fn run(cli: Cli) -> Result<()> {
                     lwrd::control::Law::FeedbackLinearisation { external_feedback }
                 }
             };
-            let eval = ControlEval {
-                hierarchy,
-                q,
-                dq,
-                des,
-                law,
-                tau_ext,
-                pretty,
-            };
+            let eval = ControlEval { hierarchy, q, dq, des, law, tau_ext, pretty };
             dispatch(&ModelConfig::load(&model_path)?, eval)
         }
-        Command::Paper {
-            scenario,
-            out,
-            duration,
-            draws,
-            seed,
-            mismatch,
-            substeps,
-            config_dir,
-        } => paper(
-            scenario, out, duration, draws, seed, mismatch, substeps, config_dir,
-        ),
+        Command::Paper { scenario, out, duration, draws, seed, mismatch, substeps, config_dir } => {
+            paper(scenario, out, duration, draws, seed, mismatch, substeps, config_dir)
+        }
     }
 }
 

@@ -28,11 +28,7 @@ fn model_eval_prints_the_library_terms_as_json() {
         "--ddq",
         "1,0,0,0,0,0,-1",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("valid JSON");
     let mut model = common::lwr();
     model.set_armature([0.01; 7]).unwrap();
@@ -65,14 +61,7 @@ fn model_eval_prints_the_library_terms_as_json() {
 
 #[test]
 fn model_eval_errors_name_the_argument() {
-    let out = lwrd(&[
-        "model",
-        "eval",
-        "--urdf",
-        "models/kuka_lwr4plus.urdf",
-        "--q",
-        "1,2",
-    ]);
+    let out = lwrd(&["model", "eval", "--urdf", "models/kuka_lwr4plus.urdf", "--q", "1,2"]);
     assert!(!out.status.success());
     assert_eq!(
         String::from_utf8_lossy(&out.stderr).trim(),
@@ -89,32 +78,16 @@ fn model_eval_errors_name_the_argument() {
         "hand",
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.starts_with("lwrd: no frame named 'hand' (frames: planar6_base,"),
-        "{err}"
-    );
+    assert!(err.starts_with("lwrd: no frame named 'hand' (frames: planar6_base,"), "{err}");
     let out = lwrd(&["model", "info", "models/missing.urdf"]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.starts_with("lwrd: cannot read URDF models/missing.urdf: "),
-        "{err}"
-    );
+    assert!(err.starts_with("lwrd: cannot read URDF models/missing.urdf: "), "{err}");
 }
 
 #[test]
 fn model_info_lists_joints_and_mass() {
-    let out = lwrd(&[
-        "model",
-        "info",
-        "--config",
-        "config/model-planar6.toml",
-        "--json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = lwrd(&["model", "info", "--config", "config/model-planar6.toml", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(json["dof"], 6);
     assert_eq!(json["total_mass"].as_f64().unwrap(), 6.0);
@@ -122,25 +95,15 @@ fn model_info_lists_joints_and_mass() {
     assert_eq!(json["joints"][0]["kind"], "prismatic");
     let out = lwrd(&["model", "info", "models/kuka_lwr4plus.urdf"]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        text.starts_with("kuka_lwr4plus: 7 moving joints, moving mass 17.2915 kg"),
-        "{text}"
-    );
+    assert!(text.starts_with("kuka_lwr4plus: 7 moving joints, moving mass 17.2915 kg"), "{text}");
 }
 
 #[test]
 fn demo_round_trips_a_model_filled_exchange() {
     let out = lwrd(&["demo"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        text.contains("round trips: measurement ok, command ok"),
-        "{text}"
-    );
+    assert!(text.contains("round trips: measurement ok, command ok"), "{text}");
     assert!(
         text.contains("gravity       [N·m]     0.0000   29.3945    1.6817  -11.8494"),
         "{text}"

@@ -20,17 +20,11 @@ use std::path::{Path, PathBuf};
 // ---------------------------------------------------------------------------------------
 
 fn lwr() -> Model<7> {
-    ModelConfig::load(&repo_path("config/model-lwr.toml"))
-        .unwrap()
-        .build::<7>()
-        .unwrap()
+    ModelConfig::load(&repo_path("config/model-lwr.toml")).unwrap().build::<7>().unwrap()
 }
 
 fn planar6() -> Model<6> {
-    ModelConfig::load(&repo_path("config/model-planar6.toml"))
-        .unwrap()
-        .build::<6>()
-        .unwrap()
+    ModelConfig::load(&repo_path("config/model-planar6.toml")).unwrap().build::<6>().unwrap()
 }
 
 /// One `[[level]]` table from its `key = value` lines.
@@ -129,15 +123,9 @@ fn is_diagonal<const N: usize>(m: &SMatrix<f64, N, N>) -> bool {
 
 fn load_shipped<const N: usize>(file: &str) -> (Model<N>, Hierarchy<N>) {
     let config = HierarchyConfig::load(&repo_path(file)).unwrap();
-    let model_path = config
-        .model
-        .clone()
-        .expect("the shipped files name their model");
+    let model_path = config.model.clone().expect("the shipped files name their model");
     assert!(model_path.is_absolute(), "{}", model_path.display());
-    let model = ModelConfig::load(&model_path)
-        .unwrap()
-        .build::<N>()
-        .unwrap();
+    let model = ModelConfig::load(&model_path).unwrap().build::<N>().unwrap();
     let hierarchy = Hierarchy::new(&config, &model).unwrap();
     (model, hierarchy)
 }
@@ -165,33 +153,17 @@ fn shipped_lwr_hierarchy_is_table_iii() {
     assert_eq!(h.level_of(), &[0, 0, 0, 1, 1, 1, 2]);
     let tcp = model.frame_id("tcp").unwrap();
     assert_eq!(h.frame(), Some(tcp));
-    assert_eq!(
-        h.levels()[0].task,
-        Task::Translation {
-            frame: tcp,
-            axes: vec![0, 1, 2]
-        }
-    );
+    assert_eq!(h.levels()[0].task, Task::Translation { frame: tcp, axes: vec![0, 1, 2] });
     assert_eq!(h.levels()[1].task, Task::Orientation { frame: tcp });
     assert_eq!(h.levels()[2].task, Task::Joints { joints: vec![0] });
 
     assert!(is_diagonal(h.stiffness()));
-    assert_eq!(
-        diagonal(h.stiffness()),
-        [1500.0, 1500.0, 1500.0, 200.0, 200.0, 200.0, 300.0]
-    );
+    assert_eq!(diagonal(h.stiffness()), [1500.0, 1500.0, 1500.0, 200.0, 200.0, 200.0, 300.0]);
     // Damping-ratio levels leave their constant blocks zero.
     assert!(is_diagonal(h.constant_damping()));
-    assert_eq!(
-        diagonal(h.constant_damping()),
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 30.0]
-    );
+    assert_eq!(diagonal(h.constant_damping()), [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 30.0]);
     for (level, k) in [(0, 1500.0_f64), (1, 200.0)] {
-        let Damping::Ratio {
-            sqrt_stiffness,
-            ratio,
-        } = &h.levels()[level].damping
-        else {
+        let Damping::Ratio { sqrt_stiffness, ratio } = &h.levels()[level].damping else {
             panic!("level {} should use a damping ratio", level + 1);
         };
         assert!((sqrt_stiffness - Matrix3::identity() * k.sqrt()).norm() < 1e-12);
@@ -212,10 +184,7 @@ fn check_table_ii(file: &str, gains: [(f64, f64); 5]) {
     assert_eq!(
         tasks,
         [
-            &Task::Translation {
-                frame: tcp,
-                axes: vec![0, 1]
-            },
+            &Task::Translation { frame: tcp, axes: vec![0, 1] },
             &Task::PlanarOrientation { frame: tcp },
             &Task::Joints { joints: vec![2] },
             &Task::Joints { joints: vec![0] },
@@ -230,23 +199,14 @@ fn check_table_ii(file: &str, gains: [(f64, f64); 5]) {
     assert!(is_diagonal(h.constant_damping()), "{file}");
     assert_eq!(diagonal(h.stiffness()), k, "{file}");
     assert_eq!(diagonal(h.constant_damping()), d, "{file}");
-    assert!(
-        h.levels().iter().all(|l| l.damping == Damping::Constant),
-        "{file}"
-    );
+    assert!(h.levels().iter().all(|l| l.damping == Damping::Constant), "{file}");
 }
 
 #[test]
 fn shipped_planar_sim1_hierarchy_is_table_ii() {
     check_table_ii(
         "config/hierarchy-planar6-sim1.toml",
-        [
-            (200.0, 10.0),
-            (50.0, 5.0),
-            (50.0, 5.0),
-            (100.0, 10.0),
-            (50.0, 5.0),
-        ],
+        [(200.0, 10.0), (50.0, 5.0), (50.0, 5.0), (100.0, 10.0), (50.0, 5.0)],
     );
 }
 
@@ -254,13 +214,7 @@ fn shipped_planar_sim1_hierarchy_is_table_ii() {
 fn shipped_planar_sim23_hierarchy_is_table_ii() {
     check_table_ii(
         "config/hierarchy-planar6-sim23.toml",
-        [
-            (500.0, 50.0),
-            (200.0, 40.0),
-            (200.0, 40.0),
-            (400.0, 250.0),
-            (200.0, 40.0),
-        ],
+        [(500.0, 50.0), (200.0, 40.0), (200.0, 40.0), (400.0, 250.0), (200.0, 40.0)],
     );
 }
 
@@ -276,10 +230,7 @@ fn load_resolves_the_model_path_against_the_file_folder() {
     );
     let path = scratch("absolute-model.toml", &text);
     let config = HierarchyConfig::load(&path).unwrap();
-    assert_eq!(
-        config.model,
-        Some(PathBuf::from("/opt/lwrd/model-lwr.toml"))
-    );
+    assert_eq!(config.model, Some(PathBuf::from("/opt/lwrd/model-lwr.toml")));
 }
 
 // ---------------------------------------------------------------------------------------
@@ -304,12 +255,7 @@ fn joints_by_name_and_by_number_give_the_same_hierarchy() {
     let by_name = with(r#"["lwr_a2_joint", "lwr_e1_joint", "lwr_a3_joint", "lwr_a4_joint"]"#);
     let by_number = with("[2, 3, 4, 5]");
     let mixed = with(r#"["lwr_a2_joint", 3, "lwr_a3_joint", 5]"#);
-    assert_eq!(
-        by_name.levels()[1].task,
-        Task::Joints {
-            joints: vec![1, 2, 3, 4]
-        }
-    );
+    assert_eq!(by_name.levels()[1].task, Task::Joints { joints: vec![1, 2, 3, 4] });
     assert_eq!(by_name, by_number);
     assert_eq!(by_name, mixed);
 
@@ -343,15 +289,8 @@ fn full_stiffness_matrix_is_accepted() {
     let k = Matrix3::new(1500.0, 100.0, 0.0, 100.0, 1200.0, 50.0, 0.0, 50.0, 1000.0);
     assert_eq!(h.stiffness().fixed_view::<3, 3>(0, 0), k);
     // Nothing leaks outside the block.
-    assert_eq!(
-        h.stiffness().fixed_view::<3, 4>(0, 3),
-        SMatrix::<f64, 3, 4>::zeros()
-    );
-    let Damping::Ratio {
-        sqrt_stiffness,
-        ratio,
-    } = &h.levels()[0].damping
-    else {
+    assert_eq!(h.stiffness().fixed_view::<3, 4>(0, 3), SMatrix::<f64, 3, 4>::zeros());
+    let Damping::Ratio { sqrt_stiffness, ratio } = &h.levels()[0].damping else {
         panic!("level 1 should use a damping ratio");
     };
     assert!((sqrt_stiffness * sqrt_stiffness - k).norm() < 1e-9 * k.norm());
@@ -374,10 +313,7 @@ fn diagonal_damping_ratio_matrix_and_integer_gains_are_accepted() {
     // Default axes are x, y, z; default names are "level i".
     assert_eq!(
         h.levels()[0].task,
-        Task::Translation {
-            frame: lwr().frame_id("tcp").unwrap(),
-            axes: vec![0, 1, 2]
-        }
+        Task::Translation { frame: lwr().frame_id("tcp").unwrap(), axes: vec![0, 1, 2] }
     );
     assert_eq!(h.levels()[0].name, "level 1");
     assert_eq!(h.levels()[2].name, "level 3");
@@ -409,13 +345,7 @@ fn axes_yx_orders_the_rows_y_then_x() {
     let yx = Hierarchy::new(&parse(&planar("yx")), &model).unwrap();
     let xy = Hierarchy::new(&parse(&planar("xy")), &model).unwrap();
     let tcp = model.frame_id("tcp").unwrap();
-    assert_eq!(
-        yx.levels()[0].task,
-        Task::Translation {
-            frame: tcp,
-            axes: vec![1, 0]
-        }
-    );
+    assert_eq!(yx.levels()[0].task, Task::Translation { frame: tcp, axes: vec![1, 0] });
     // The gains follow the rows as written: row 0 is y with 300 N/m.
     assert_eq!(diagonal(yx.stiffness())[..2], [300.0, 200.0]);
     assert_eq!(diagonal(yx.constant_damping())[..2], [30.0, 20.0]);
@@ -444,11 +374,8 @@ fn unknown_top_level_key_is_refused() {
 
 #[test]
 fn unknown_level_key_is_refused() {
-    let text = lwr_with_translation(&[
-        "stiffness = 1500.0",
-        "damping_ratio = 0.7",
-        "stifness = 1.0",
-    ]);
+    let text =
+        lwr_with_translation(&["stiffness = 1500.0", "damping_ratio = 0.7", "stifness = 1.0"]);
     assert_eq!(
         parse_error(&text),
         "hierarchy = <toml>: unknown field `stifness`, expected one of `name`, `task`, `frame`, \
@@ -476,10 +403,7 @@ fn values_of_the_wrong_type_name_their_line() {
 #[test]
 fn missing_stiffness_is_refused() {
     let err = parse_error(&lwr_with_translation(&["damping_ratio = 0.7"]));
-    assert!(
-        err.starts_with("hierarchy = <toml>: missing field `stiffness`"),
-        "{err}"
-    );
+    assert!(err.starts_with("hierarchy = <toml>: missing field `stiffness`"), "{err}");
     // The position is that of the level's table.
     assert!(err.ends_with(" at line 1 column 1 (`[[level]]`)"), "{err}");
 }
@@ -487,19 +411,13 @@ fn missing_stiffness_is_refused() {
 #[test]
 fn malformed_toml_is_refused() {
     let err = parse_error("[[level]\ntask = \"joints\"\n");
-    assert!(
-        err.starts_with("hierarchy = <toml>: unclosed array table"),
-        "{err}"
-    );
+    assert!(err.starts_with("hierarchy = <toml>: unclosed array table"), "{err}");
     assert!(err.ends_with(" at line 1 column 9 (`[[level]`)"), "{err}");
 }
 
 #[test]
 fn empty_level_list_is_refused() {
-    assert_eq!(
-        lwr_error("level = []\n"),
-        "level = []: a hierarchy needs at least one level"
-    );
+    assert_eq!(lwr_error("level = []\n"), "level = []: a hierarchy needs at least one level");
 }
 
 #[test]
@@ -512,20 +430,13 @@ fn missing_level_list_is_refused() {
 
 #[test]
 fn unreadable_hierarchy_file_is_refused() {
-    let err = HierarchyConfig::load(Path::new("/nonexistent/hierarchy.toml"))
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.starts_with("hierarchy = /nonexistent/hierarchy.toml: cannot read: "),
-        "{err}"
-    );
+    let err =
+        HierarchyConfig::load(Path::new("/nonexistent/hierarchy.toml")).unwrap_err().to_string();
+    assert!(err.starts_with("hierarchy = /nonexistent/hierarchy.toml: cannot read: "), "{err}");
     // A folder is not a file either.
     let folder = repo_path("config");
     let err = HierarchyConfig::load(&folder).unwrap_err().to_string();
-    assert!(
-        err.starts_with(&format!("hierarchy = {}: cannot read: ", folder.display())),
-        "{err}"
-    );
+    assert!(err.starts_with(&format!("hierarchy = {}: cannot read: ", folder.display())), "{err}");
 }
 
 #[test]
@@ -549,11 +460,7 @@ fn parse_error_in_a_file_names_the_file() {
 #[test]
 fn unknown_task_type_is_refused() {
     assert_eq!(
-        lwr_error(&lwr_with_third(&[
-            r#"task = "velocity""#,
-            "stiffness = 1.0",
-            "damping = 1.0"
-        ])),
+        lwr_error(&lwr_with_third(&[r#"task = "velocity""#, "stiffness = 1.0", "damping = 1.0"])),
         r#"level[3].task = "velocity": use translation, orientation, planar-orientation or joints"#
     );
 }
@@ -561,31 +468,17 @@ fn unknown_task_type_is_refused() {
 #[test]
 fn cartesian_task_without_frame_is_refused() {
     let text = doc(&[
-        level(&[
-            r#"task = "translation""#,
-            "stiffness = 1500.0",
-            "damping = 50.0",
-        ]),
+        level(&[r#"task = "translation""#, "stiffness = 1500.0", "damping = 50.0"]),
         tcp_orientation(),
         joint_level("[1]"),
     ]);
-    assert_eq!(
-        lwr_error(&text),
-        "level[1].frame = <missing>: translation tasks need a frame"
-    );
+    assert_eq!(lwr_error(&text), "level[1].frame = <missing>: translation tasks need a frame");
     let text = doc(&[
         tcp_translation(),
-        level(&[
-            r#"task = "orientation""#,
-            "stiffness = 200.0",
-            "damping = 20.0",
-        ]),
+        level(&[r#"task = "orientation""#, "stiffness = 200.0", "damping = 20.0"]),
         joint_level("[1]"),
     ]);
-    assert_eq!(
-        lwr_error(&text),
-        "level[2].frame = <missing>: orientation tasks need a frame"
-    );
+    assert_eq!(lwr_error(&text), "level[2].frame = <missing>: orientation tasks need a frame");
 }
 
 #[test]
@@ -728,11 +621,7 @@ fn empty_axes_are_refused() {
 #[test]
 fn joint_task_without_joints_is_refused() {
     assert_eq!(
-        lwr_error(&lwr_with_third(&[
-            r#"task = "joints""#,
-            "stiffness = 300.0",
-            "damping = 30.0",
-        ])),
+        lwr_error(&lwr_with_third(&[r#"task = "joints""#, "stiffness = 300.0", "damping = 30.0",])),
         "level[3].joints = <missing>: a joint task needs a list of joints"
     );
 }
@@ -740,11 +629,7 @@ fn joint_task_without_joints_is_refused() {
 #[test]
 fn empty_joint_list_is_refused() {
     assert_eq!(
-        lwr_error(&doc(&[
-            tcp_translation(),
-            tcp_orientation(),
-            joint_level("[]")
-        ])),
+        lwr_error(&doc(&[tcp_translation(), tcp_orientation(), joint_level("[]")])),
         "level[3].joints = []: name at least one joint"
     );
 }
@@ -774,14 +659,7 @@ fn joint_numbers_outside_1_to_n_are_refused() {
         );
     }
     // N is the model's: 7 is fine on the LWR but not on the planar robot.
-    assert!(
-        build_lwr(&doc(&[
-            tcp_translation(),
-            tcp_orientation(),
-            joint_level("[7]")
-        ]))
-        .is_ok()
-    );
+    assert!(build_lwr(&doc(&[tcp_translation(), tcp_orientation(), joint_level("[7]")])).is_ok());
     let planar = doc(&[
         level(&[
             r#"task = "translation""#,
@@ -792,10 +670,7 @@ fn joint_numbers_outside_1_to_n_are_refused() {
         ]),
         joint_level("[1, 2, 3, 7]"),
     ]);
-    assert_eq!(
-        planar_error(&planar),
-        "level[2].joints = 7: joint numbers run from 1 to 6"
-    );
+    assert_eq!(planar_error(&planar), "level[2].joints = 7: joint numbers run from 1 to 6");
 }
 
 #[test]
@@ -875,16 +750,12 @@ fn stiffness_matrix_of_the_wrong_shape_is_refused() {
     );
     // Ragged.
     assert_eq!(
-        lwr_error(&translation_stiffness(
-            "[[1.0, 0.0, 0.0], [0.0, 1.0], [0.0, 0.0, 1.0]]"
-        )),
+        lwr_error(&translation_stiffness("[[1.0, 0.0, 0.0], [0.0, 1.0], [0.0, 0.0, 1.0]]")),
         format!("level[1].stiffness = [[1.0, 0.0, 0.0], [0.0, 1.0], [0.0, 0.0, 1.0]]: {shape}")
     );
     // 3×2.
     assert_eq!(
-        lwr_error(&translation_stiffness(
-            "[[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]"
-        )),
+        lwr_error(&translation_stiffness("[[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]")),
         format!("level[1].stiffness = [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]: {shape}")
     );
     // On a one-dimensional level the sizes are 1.
@@ -927,9 +798,7 @@ fn non_positive_definite_stiffness_is_refused() {
     );
     // Symmetric with positive diagonal, but indefinite: eigenvalues 3 and -1.
     assert_eq!(
-        lwr_error(&translation_stiffness(
-            "[[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]"
-        )),
+        lwr_error(&translation_stiffness("[[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]")),
         "level[1].stiffness = [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]: \
          must be positive definite (smallest eigenvalue -1e0)"
     );
@@ -941,12 +810,7 @@ fn non_positive_damping_and_damping_ratio_are_refused() {
         lwr_error(&doc(&[
             tcp_translation(),
             tcp_orientation(),
-            level(&[
-                r#"task = "joints""#,
-                "joints = [1]",
-                "stiffness = 300.0",
-                "damping = -30.0",
-            ]),
+            level(&[r#"task = "joints""#, "joints = [1]", "stiffness = 300.0", "damping = -30.0",]),
         ])),
         "level[3].damping = -30.0: must be positive definite (smallest eigenvalue -3e1)"
     );
@@ -997,11 +861,7 @@ fn both_damping_and_damping_ratio_are_refused() {
 #[test]
 fn neither_damping_nor_damping_ratio_is_refused() {
     assert_eq!(
-        lwr_error(&lwr_with_third(&[
-            r#"task = "joints""#,
-            "joints = [1]",
-            "stiffness = 300.0",
-        ])),
+        lwr_error(&lwr_with_third(&[r#"task = "joints""#, "joints = [1]", "stiffness = 300.0",])),
         "level[3].damping = <missing>: give damping or damping_ratio"
     );
 }
@@ -1045,14 +905,7 @@ fn damping_ratio_with_off_diagonal_entries_is_refused() {
 #[test]
 fn too_few_dimensions_are_refused() {
     let err = build_lwr(&doc(&[tcp_translation(), tcp_orientation()])).unwrap_err();
-    assert_eq!(
-        err,
-        ControlError::DimensionMismatch {
-            sum: 6,
-            dof: 7,
-            dims: "3 + 3".into()
-        }
-    );
+    assert_eq!(err, ControlError::DimensionMismatch { sum: 6, dof: 7, dims: "3 + 3".into() });
     assert_eq!(
         err.to_string(),
         "task dimensions 3 + 3 = 6, but the robot has 7 joints: the levels must add up to \
@@ -1062,32 +915,18 @@ fn too_few_dimensions_are_refused() {
 
 #[test]
 fn too_many_dimensions_are_refused() {
-    let err = build_lwr(&doc(&[
-        tcp_translation(),
-        tcp_orientation(),
-        joint_level("[1, 2]"),
-    ]))
-    .unwrap_err();
+    let err = build_lwr(&doc(&[tcp_translation(), tcp_orientation(), joint_level("[1, 2]")]))
+        .unwrap_err();
     assert_eq!(
         err.to_string(),
         "task dimensions 3 + 3 + 2 = 8, but the robot has 7 joints: the levels must add up to \
          exactly 7 (the paper's Assumption 1)"
     );
     // The sum counts every level, also those past N.
-    let err = build_lwr(&doc(&[
-        tcp_translation(),
-        joint_level("[1, 2, 3, 4, 5]"),
-        tcp_orientation(),
-    ]))
-    .unwrap_err();
-    assert_eq!(
-        err,
-        ControlError::DimensionMismatch {
-            sum: 11,
-            dof: 7,
-            dims: "3 + 5 + 3".into()
-        }
-    );
+    let err =
+        build_lwr(&doc(&[tcp_translation(), joint_level("[1, 2, 3, 4, 5]"), tcp_orientation()]))
+            .unwrap_err();
+    assert_eq!(err, ControlError::DimensionMismatch { sum: 11, dof: 7, dims: "3 + 5 + 3".into() });
     // The planar robot: N = 6.
     let err = planar_error(&doc(&[
         level(&[
@@ -1146,10 +985,7 @@ fn malformed_desired_json_is_refused() {
         json_error(r#"{"levels": [{"x": "here"}]}"#),
         "desired = <json>: invalid type: string \"here\", expected a sequence at line 1 column 24"
     );
-    assert_eq!(
-        json_error("{}"),
-        "desired = <json>: missing field `levels` at line 1 column 2"
-    );
+    assert_eq!(json_error("{}"), "desired = <json>: missing field `levels` at line 1 column 2");
 }
 
 #[test]
@@ -1234,26 +1070,14 @@ fn non_finite_desired_values_are_refused() {
     };
     assert_eq!(
         resolve_error(
-            &with(
-                0,
-                LevelDesired {
-                    x: Some(vec![0.5, f64::NAN, 0.4]),
-                    ..Default::default()
-                }
-            ),
+            &with(0, LevelDesired { x: Some(vec![0.5, f64::NAN, 0.4]), ..Default::default() }),
             &h
         ),
         "levels[1].x = [0.5, NaN, 0.4]: NaN is not a finite number"
     );
     assert_eq!(
         resolve_error(
-            &with(
-                1,
-                LevelDesired {
-                    x: Some(vec![f64::NAN, 0.0, 0.0, 1.0]),
-                    ..Default::default()
-                }
-            ),
+            &with(1, LevelDesired { x: Some(vec![f64::NAN, 0.0, 0.0, 1.0]), ..Default::default() }),
             &h
         ),
         "levels[2].x = [NaN, 0.0, 0.0, 1.0]: NaN is not a finite number"
@@ -1262,10 +1086,7 @@ fn non_finite_desired_values_are_refused() {
         resolve_error(
             &with(
                 1,
-                LevelDesired {
-                    dx: Some(vec![0.0, f64::INFINITY, 0.0]),
-                    ..Default::default()
-                }
+                LevelDesired { dx: Some(vec![0.0, f64::INFINITY, 0.0]), ..Default::default() }
             ),
             &h
         ),
@@ -1273,13 +1094,7 @@ fn non_finite_desired_values_are_refused() {
     );
     assert_eq!(
         resolve_error(
-            &with(
-                2,
-                LevelDesired {
-                    ddx: Some(vec![f64::NEG_INFINITY]),
-                    ..Default::default()
-                }
-            ),
+            &with(2, LevelDesired { ddx: Some(vec![f64::NEG_INFINITY]), ..Default::default() }),
             &h
         ),
         "levels[3].ddx = [-inf]: -inf is not a finite number"
@@ -1312,10 +1127,7 @@ fn resolve_puts_values_at_their_offsets() {
     .resolve(&h, &hold)
     .unwrap();
     // Level 1, rows 0..3.
-    assert_eq!(
-        desired.x.fixed_rows::<3>(0),
-        Vector3::new(0.48, -0.30, 0.41)
-    );
+    assert_eq!(desired.x.fixed_rows::<3>(0), Vector3::new(0.48, -0.30, 0.41));
     assert_eq!(desired.dx.fixed_rows::<3>(0), Vector3::new(0.1, 0.2, 0.3));
     assert_eq!(desired.ddx.fixed_rows::<3>(0), Vector3::new(1.0, 2.0, 3.0));
     // Level 2: the quaternion by level index, the angular velocity in rows 3..6, the
@@ -1393,11 +1205,8 @@ fn hold_of_the_lwr_at_the_start_pose_resolves_to_itself() {
     let h = shipped_lwr();
     let mut controller = Controller::new(model, h.clone(), Law::default());
     let hold = controller.hold(&SVector::from(Q0));
-    let desired = DesiredConfig {
-        levels: vec![LevelDesired::default(); 3],
-    }
-    .resolve(&h, &hold)
-    .unwrap();
+    let desired =
+        DesiredConfig { levels: vec![LevelDesired::default(); 3] }.resolve(&h, &hold).unwrap();
     assert_eq!(desired, hold);
     assert_eq!(desired.x[6], Q0[0]);
 }

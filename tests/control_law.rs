@@ -14,10 +14,8 @@ use proptest::prelude::*;
 
 fn load<const N: usize>(hierarchy: &str) -> (Model<N>, Hierarchy<N>) {
     let config = HierarchyConfig::load(&repo_path(hierarchy)).unwrap();
-    let model: Model<N> = ModelConfig::load(config.model.as_ref().unwrap())
-        .unwrap()
-        .build()
-        .unwrap();
+    let model: Model<N> =
+        ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
     let h = Hierarchy::new(&config, &model).unwrap();
     (model, h)
 }
@@ -105,28 +103,19 @@ fn check_structure<const N: usize>(
             let (li, lj) = (level_of[i], level_of[j]);
             // Λ block diagonal; B lower block triangular with identity diagonal blocks.
             if li != lj {
-                assert!(
-                    lambda[(i, j)].abs() < 1e-8 * lambda.norm(),
-                    "Λ block diagonal"
-                );
+                assert!(lambda[(i, j)].abs() < 1e-8 * lambda.norm(), "Λ block diagonal");
             }
             if li < lj {
                 assert_eq!(d.b[(i, j)], 0.0, "B above the diagonal blocks");
             }
             if li == lj {
                 let expected = if i == j { 1.0 } else { 0.0 };
-                assert!(
-                    (d.b[(i, j)] - expected).abs() < 1e-12,
-                    "B diagonal blocks are I"
-                );
+                assert!((d.b[(i, j)] - expected).abs() < 1e-12, "B diagonal blocks are I");
             }
             // μ_ij = −μ_jiᵀ off the diagonal blocks.
             if li != lj {
                 let scale = d.mu.norm().max(1e-12);
-                assert!(
-                    (d.mu[(i, j)] + d.mu[(j, i)]).abs() < 1e-8 * scale,
-                    "μ_ij = −μ_jiᵀ"
-                );
+                assert!((d.mu[(i, j)] + d.mu[(j, i)]).abs() < 1e-8 * scale, "μ_ij = −μ_jiᵀ");
             }
         }
     }
@@ -140,10 +129,7 @@ fn check_structure<const N: usize>(
     let lambda_dot = (lambda_at(step) - lambda_at(-step)) / (2.0 * step);
     let mut mu_sym = d.mu + d.mu.transpose();
     h_keep(h, &mut mu_sym);
-    assert!(
-        close(&mu_sym, &lambda_dot, 1e-5, 1e-9),
-        "μ_ii + μ_iiᵀ = Λ̇_i\n{mu_sym}\n{lambda_dot}"
-    );
+    assert!(close(&mu_sym, &lambda_dot, 1e-5, 1e-9), "μ_ii + μ_iiᵀ = Λ̇_i\n{mu_sym}\n{lambda_dot}");
     // Time derivatives against central differences along q̇.
     let at = |s: f64| {
         let mut c2 = Controller::new(model.clone(), h.clone(), Law::default());
@@ -151,24 +137,12 @@ fn check_structure<const N: usize>(
         c2.decoupling
     };
     let (p, m) = (at(step), at(-step));
-    assert!(
-        close(&((p.b - m.b) / (2.0 * step)), &d.b_dot, 1e-5, 1e-9),
-        "Ḃ"
-    );
-    assert!(
-        close(&((p.jbar - m.jbar) / (2.0 * step)), &d.jbar_dot, 1e-5, 1e-9),
-        "J̄̇"
-    );
-    assert!(
-        close(&((p.a - m.a) / (2.0 * step)), &d.a_dot, 1e-5, 1e-9),
-        "Ȧ"
-    );
+    assert!(close(&((p.b - m.b) / (2.0 * step)), &d.b_dot, 1e-5, 1e-9), "Ḃ");
+    assert!(close(&((p.jbar - m.jbar) / (2.0 * step)), &d.jbar_dot, 1e-5, 1e-9), "J̄̇");
+    assert!(close(&((p.a - m.a) / (2.0 * step)), &d.a_dot, 1e-5, 1e-9), "Ȧ");
     // Power conservation of τ_μ.
     let power = dq.dot(&c.output.tau_mu);
-    assert!(
-        power.abs() < 1e-10 * (1.0 + c.output.tau_mu.norm() * dq.norm()),
-        "q̇ᵀ τ_μ = {power:e}"
-    );
+    assert!(power.abs() < 1e-10 * (1.0 + c.output.tau_mu.norm() * dq.norm()), "q̇ᵀ τ_μ = {power:e}");
 }
 
 /// `cond(G)` at `q`: the random-state tests stay inside the paper's singularity-free
@@ -208,21 +182,14 @@ fn check_closed_loop<const N: usize>(
     let (q, dq) = state(model, uq, udq);
     let tau_ext = SVector::<f64, N>::from_fn(|k, _| 2.0 * uq[(k + 3) % N]);
     for law in [
-        Law::Hierarchical {
-            gamma,
-            compensate_external: false,
-        },
-        Law::FeedbackLinearisation {
-            external_feedback: 1.0,
-        },
+        Law::Hierarchical { gamma, compensate_external: false },
+        Law::FeedbackLinearisation { external_feedback: 1.0 },
     ] {
         let mut c = Controller::new(model.clone(), h.clone(), law);
         let desired = moving_desired(&mut c, &q, udq);
         let out = *c.step(&q, &dq, &desired, Some(&tau_ext));
         let d = c.decoupling;
-        let ddq = model
-            .forward_dynamics(&q, &dq, &(out.tau + tau_ext))
-            .unwrap();
+        let ddq = model.forward_dynamics(&q, &dq, &(out.tau + tau_ext)).unwrap();
         let ddx = d.a * ddq + d.a_dot * dq;
         let (e, de, dde) = (out.error, out.velocity_error, ddx - desired.ddx);
         let k = h.stiffness();
@@ -277,18 +244,12 @@ fn check_regulation<const N: usize>(
     let mut with = Controller::new(
         model.clone(),
         h.clone(),
-        Law::Hierarchical {
-            gamma: true,
-            compensate_external: false,
-        },
+        Law::Hierarchical { gamma: true, compensate_external: false },
     );
     let mut without = Controller::new(
         model.clone(),
         h.clone(),
-        Law::Hierarchical {
-            gamma: false,
-            compensate_external: false,
-        },
+        Law::Hierarchical { gamma: false, compensate_external: false },
     );
     let mut desired = moving_desired(&mut with, &q, uq);
     desired.dx = SVector::zeros();
@@ -300,10 +261,7 @@ fn check_regulation<const N: usize>(
         + d.jbar.transpose() * (-(out.damping * out.dx) - h.stiffness() * out.error);
     assert!(close(&out.tau, &regulation, 1e-12, 1e-12));
     let out2 = *without.step(&q, &dq, &desired, None);
-    assert!(
-        close(&out.tau, &out2.tau, 1e-12, 1e-12),
-        "γ changes nothing at rest targets"
-    );
+    assert!(close(&out.tau, &out2.tau, 1e-12, 1e-12), "γ changes nothing at rest targets");
 }
 
 /// γ only feeds the higher levels forward: level 1's task force is identical without it.
@@ -317,18 +275,12 @@ fn check_gamma_level_one<const N: usize>(
     let mut with = Controller::new(
         model.clone(),
         h.clone(),
-        Law::Hierarchical {
-            gamma: true,
-            compensate_external: false,
-        },
+        Law::Hierarchical { gamma: true, compensate_external: false },
     );
     let mut without = Controller::new(
         model.clone(),
         h.clone(),
-        Law::Hierarchical {
-            gamma: false,
-            compensate_external: false,
-        },
+        Law::Hierarchical { gamma: false, compensate_external: false },
     );
     let desired = moving_desired(&mut with, &q, uq);
     let f1 = with.step(&q, &dq, &desired, None).force;
@@ -352,18 +304,12 @@ fn check_case_two<const N: usize>(
     let mut one = Controller::new(
         model.clone(),
         h.clone(),
-        Law::Hierarchical {
-            gamma: true,
-            compensate_external: false,
-        },
+        Law::Hierarchical { gamma: true, compensate_external: false },
     );
     let mut two = Controller::new(
         model.clone(),
         h.clone(),
-        Law::Hierarchical {
-            gamma: true,
-            compensate_external: true,
-        },
+        Law::Hierarchical { gamma: true, compensate_external: true },
     );
     let desired = moving_desired(&mut one, &q, uq);
     let f1 = one.step(&q, &dq, &desired, Some(&tau_ext)).force;
@@ -502,12 +448,7 @@ fn energies_and_damping_design() {
         * SMatrix::<f64, 3, 3>::from_diagonal(&eig.eigenvalues.map(f64::sqrt))
         * eig.eigenvectors.transpose();
     let expected = sqrt_l * (2.0 * 0.7 * 1500f64.sqrt());
-    assert!(close(
-        &dd.fixed_view::<3, 3>(0, 0).into_owned(),
-        &expected,
-        1e-10,
-        0.0
-    ));
+    assert!(close(&dd.fixed_view::<3, 3>(0, 0).into_owned(), &expected, 1e-10, 0.0));
 }
 
 /// A mass-diagonal offset in the controller is the same as more armature in its model, and
@@ -533,19 +474,11 @@ fn model_mismatch_matches_a_changed_model() {
     assert!(close(&a, &b, 1e-12, 1e-12), "{a}\n{b}");
     // Scaling C changes τ, and only through the velocity-dependent terms.
     let mut scaled = Controller::new(model.clone(), h.clone(), Law::default());
-    scaled.set_mismatch(lwrd::control::ModelMismatch {
-        coriolis_scale: 0.7,
-        ..Default::default()
-    });
+    scaled.set_mismatch(lwrd::control::ModelMismatch { coriolis_scale: 0.7, ..Default::default() });
     let c = scaled.step(&q, &dq, &desired, None).tau;
     let at_rest = scaled.step(&q, &SVector::zeros(), &desired, None).tau;
     let mut plain = Controller::new(model, h, Law::default());
     let d = plain.step(&q, &dq, &desired, None).tau;
     assert!((c - d).norm() > 1e-6);
-    assert!(close(
-        &at_rest,
-        &plain.step(&q, &SVector::zeros(), &desired, None).tau,
-        1e-12,
-        1e-12
-    ));
+    assert!(close(&at_rest, &plain.step(&q, &SVector::zeros(), &desired, None).tau, 1e-12, 1e-12));
 }

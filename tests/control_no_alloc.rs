@@ -20,10 +20,8 @@ static ALLOCATOR: AllocDisabler = AllocDisabler;
 
 fn controller<const N: usize>(hierarchy: &str, law: Law) -> Controller<N> {
     let config = HierarchyConfig::load(&repo_path(hierarchy)).unwrap();
-    let model: Model<N> = ModelConfig::load(config.model.as_ref().unwrap())
-        .unwrap()
-        .build()
-        .unwrap();
+    let model: Model<N> =
+        ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
     let h = Hierarchy::new(&config, &model).unwrap();
     Controller::new(model, h, law)
 }
@@ -40,12 +38,7 @@ fn run<const N: usize>(c: &mut Controller<N>, q0: SVector<f64, N>) -> u32 {
             let dq = SVector::<f64, N>::from_element(0.3 * s);
             desired.dx[0] = 0.1 * s;
             desired.ddx[0] = 0.2 * s;
-            let out = c.step(
-                black_box(&q),
-                black_box(&dq),
-                black_box(&desired),
-                Some(&tau_ext),
-            );
+            let out = c.step(black_box(&q), black_box(&dq), black_box(&desired), Some(&tau_ext));
             black_box(out.tau);
             let held = c.hold(&q);
             black_box(held.x);
@@ -58,36 +51,18 @@ fn run<const N: usize>(c: &mut Controller<N>, q0: SVector<f64, N>) -> u32 {
 fn control_steps_do_not_allocate() {
     let q0 = SVector::from(common::Q0);
     for law in [
-        Law::Hierarchical {
-            gamma: true,
-            compensate_external: false,
-        },
-        Law::Hierarchical {
-            gamma: false,
-            compensate_external: true,
-        },
-        Law::FeedbackLinearisation {
-            external_feedback: 0.95,
-        },
+        Law::Hierarchical { gamma: true, compensate_external: false },
+        Law::Hierarchical { gamma: false, compensate_external: true },
+        Law::FeedbackLinearisation { external_feedback: 0.95 },
     ] {
         let mut c = controller::<7>("config/hierarchy-lwr.toml", law);
         assert_eq!(run(&mut c, q0), 0, "LWR, {law:?}");
     }
     let d = 40f64.to_radians();
     let mut c = controller::<6>("config/hierarchy-planar6-sim23.toml", Law::default());
-    assert_eq!(
-        run(
-            &mut c,
-            SVector::from([0.0, d, -d, -1.25 * d, -d, -1.25 * d])
-        ),
-        0,
-        "planar6"
-    );
+    assert_eq!(run(&mut c, SVector::from([0.0, d, -d, -1.25 * d, -d, -1.25 * d])), 0, "planar6");
     // The counter works: an allocation inside is seen.
     reset_violation_count();
     assert_no_alloc(|| black_box(vec![1u8; 16]));
-    assert!(
-        violation_count() > 0,
-        "the allocation counter must see a Vec"
-    );
+    assert!(violation_count() > 0, "the allocation counter must see a Vec");
 }

@@ -28,9 +28,7 @@ fn eps<const R: usize, const C: usize>(m: &SMatrix<Dual64, R, C>) -> SMatrix<f64
 }
 
 fn tcp<const N: usize>(model: &Model<N>) -> FrameId {
-    model
-        .frame_id("tcp")
-        .expect("every shipped model has a tcp frame")
+    model.frame_id("tcp").expect("every shipped model has a tcp frame")
 }
 
 /// Pose of the tcp as a 6-vector-friendly pair (position, rotation matrix).
@@ -58,12 +56,7 @@ fn pose_rate_fd<const N: usize>(
         )
     });
     let r_dot = SMatrix::<f64, 3, 3>::from_fn(|i, j| {
-        d(
-            p2.rotation[(i, j)],
-            p1.rotation[(i, j)],
-            m1.rotation[(i, j)],
-            m2.rotation[(i, j)],
-        )
+        d(p2.rotation[(i, j)], p1.rotation[(i, j)], m1.rotation[(i, j)], m2.rotation[(i, j)])
     });
     let w = r_dot * at(0.0).rotation.matrix().transpose();
     (lin, Vector3::new(w[(2, 1)], w[(0, 2)], w[(1, 0)]))
@@ -79,28 +72,15 @@ fn check_inverse_dynamics<const N: usize>(
     let m = model.mass_matrix(q);
     let c = model.coriolis_matrix(q, dq);
     assert!(
-        close(
-            &model.rnea(q, &SVector::zeros(), &SVector::zeros()),
-            &g,
-            1e-12,
-            1e-12
-        ),
+        close(&model.rnea(q, &SVector::zeros(), &SVector::zeros()), &g, 1e-12, 1e-12),
         "RNEA(q, 0, 0) = g"
     );
     let tau = model.rnea(q, dq, ddq);
     let composite = m * ddq + c * dq + g;
-    assert!(
-        close(&tau, &composite, 1e-10, 1e-12),
-        "RNEA = M q̈ + C q̇ + g:\n{tau}\n{composite}"
-    );
+    assert!(close(&tau, &composite, 1e-10, 1e-12), "RNEA = M q̈ + C q̇ + g:\n{tau}\n{composite}");
     // Forward dynamics inverts RNEA.
-    let ddq_back = model
-        .forward_dynamics(q, dq, &tau)
-        .expect("M is positive definite");
-    assert!(
-        close(&ddq_back, ddq, 1e-8, 1e-9),
-        "forward dynamics inverts RNEA"
-    );
+    let ddq_back = model.forward_dynamics(q, dq, &tau).expect("M is positive definite");
+    assert!(close(&ddq_back, ddq, 1e-8, 1e-9), "forward dynamics inverts RNEA");
 }
 
 fn check_mass_matrix<const N: usize>(model: &Model<N>, q: &SVector<f64, N>) {
@@ -108,10 +88,7 @@ fn check_mass_matrix<const N: usize>(model: &Model<N>, q: &SVector<f64, N>) {
     assert!(close(&m, &m.transpose(), 1e-14, 0.0), "M symmetric");
     let cholesky = m.cholesky().expect("M positive definite");
     let pivots = cholesky.l().diagonal();
-    assert!(
-        pivots.min() > 1e-6,
-        "M positive definite: Cholesky pivots {pivots}"
-    );
+    assert!(pivots.min() > 1e-6, "M positive definite: Cholesky pivots {pivots}");
 }
 
 fn check_coriolis<const N: usize>(model: &Model<N>, q: &SVector<f64, N>, dq: &SVector<f64, N>) {
@@ -158,18 +135,11 @@ fn check_jacobians<const N: usize>(model: &Model<N>, q: &SVector<f64, N>, dq: &S
     // J̇ = dJ/dq · q̇: exactly by dual numbers, and by central differences of J along q̇.
     let jd = model.frame_jacobian(&dual(q, dq), frame);
     assert!(close(&re(&jd), &jac, 1e-15, 0.0));
-    assert!(
-        close(&eps(&jd), &jac_dot, 1e-10, 1e-12),
-        "J̇ (dual) =\n{}\nJ̇ =\n{jac_dot}",
-        eps(&jd)
-    );
+    assert!(close(&eps(&jd), &jac_dot, 1e-10, 1e-12), "J̇ (dual) =\n{}\nJ̇ =\n{jac_dot}", eps(&jd));
     let h = 1e-3;
     let jat = |s: f64| model.frame_jacobian(&(q + dq * s), frame);
     let fd = (-jat(2.0 * h) + jat(h) * 8.0 - jat(-h) * 8.0 + jat(-2.0 * h)) / (12.0 * h);
-    assert!(
-        close(&fd, &jac_dot, 1e-9, 1e-11),
-        "J̇ (differences) =\n{fd}\nJ̇ =\n{jac_dot}"
-    );
+    assert!(close(&fd, &jac_dot, 1e-9, 1e-11), "J̇ (differences) =\n{fd}\nJ̇ =\n{jac_dot}");
 }
 
 fn check_sweep<const N: usize>(model: &Model<N>, q: &SVector<f64, N>, dq: &SVector<f64, N>) {
@@ -232,22 +202,12 @@ fn armature_adds_reflected_inertia_only() {
     let dq = SVector::from([0.3, -0.2, 0.5, 0.1, -0.4, 0.6, 0.2]);
     let ddq = SVector::from([1.0, -2.0, 0.5, 0.7, -1.5, 2.0, -0.3]);
     let diag = SMatrix::from_diagonal(&SVector::from(a));
-    assert!(close(
-        &(geared.mass_matrix(&q) - bare.mass_matrix(&q)),
-        &diag,
-        1e-14,
-        0.0
-    ));
-    assert_eq!(
-        geared.coriolis_matrix(&q, &dq),
-        bare.coriolis_matrix(&q, &dq)
-    );
+    assert!(close(&(geared.mass_matrix(&q) - bare.mass_matrix(&q)), &diag, 1e-14, 0.0));
+    assert_eq!(geared.coriolis_matrix(&q, &dq), bare.coriolis_matrix(&q, &dq));
     assert_eq!(geared.gravity_torque(&q), bare.gravity_torque(&q));
     let expected = bare.rnea(&q, &dq, &ddq) + diag * ddq;
     assert!(close(&geared.rnea(&q, &dq, &ddq), &expected, 1e-14, 1e-14));
-    let err = geared
-        .set_armature([0.01, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0])
-        .unwrap_err();
+    let err = geared.set_armature([0.01, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0]).unwrap_err();
     assert_eq!(
         err.to_string(),
         "armature of joint 'lwr_e1_joint' is -1 kg·m²; it must be finite and ≥ 0"
@@ -262,18 +222,12 @@ fn payload_weight_maps_through_the_tcp_jacobian() {
     let bare = lwr();
     let mut loaded = lwr();
     let frame = loaded.frame_id("tcp").unwrap();
-    let payload = lwrd::model::Payload {
-        mass: 1.7,
-        com: Vector3::zeros(),
-        inertia: SMatrix::zeros(),
-    };
+    let payload =
+        lwrd::model::Payload { mass: 1.7, com: Vector3::zeros(), inertia: SMatrix::zeros() };
     loaded.set_payload(Some((frame, payload))).unwrap();
     assert!((loaded.total_mass() - bare.total_mass() - 1.7).abs() < 1e-12);
     let q = SVector::from(common::Q0);
-    let jv = bare
-        .frame_jacobian(&q, frame)
-        .fixed_rows::<3>(0)
-        .into_owned();
+    let jv = bare.frame_jacobian(&q, frame).fixed_rows::<3>(0).into_owned();
     let weight = Vector3::new(0.0, 0.0, 1.7 * 9.81);
     let expected = bare.gravity_torque(&q) + jv.transpose() * weight;
     assert!(close(&loaded.gravity_torque(&q), &expected, 1e-12, 1e-12));

@@ -29,11 +29,7 @@ fn count_allocations(f: impl FnOnce()) -> usize {
 }
 
 /// Calls of each algorithm per robot (fewer in an unoptimised build, which is ~50× slower).
-const CALLS: usize = if cfg!(debug_assertions) {
-    2_000
-} else {
-    10_000
-};
+const CALLS: usize = if cfg!(debug_assertions) { 2_000 } else { 10_000 };
 
 /// A state that changes every call: `(q, q̇, q̈ or τ)` around `q_mid`.
 fn state<const N: usize>(
@@ -76,10 +72,7 @@ fn model_algorithms_do_not_allocate() {
     let seen = count_allocations(|| {
         black_box(Box::new(1u64));
     });
-    assert_eq!(
-        seen, 2,
-        "the counting allocator must see a Box made and dropped"
-    );
+    assert_eq!(seen, 2, "the counting allocator must see a Box made and dropped");
 
     // Everything that allocates happens here, before counting.
     let mut lwr = lwr();
@@ -94,15 +87,9 @@ fn model_algorithms_do_not_allocate() {
     let planar_mid = SVector::from([0.3, -0.4, 0.5, -0.2, 0.6, -0.3]);
 
     let lwr_allocations = exercise(&lwr, &q0, &mut lwr_ws);
-    assert_eq!(
-        lwr_allocations, 0,
-        "the LWR's per-cycle algorithms allocated"
-    );
+    assert_eq!(lwr_allocations, 0, "the LWR's per-cycle algorithms allocated");
     let planar_allocations = exercise(&planar, &planar_mid, &mut planar_ws);
-    assert_eq!(
-        planar_allocations, 0,
-        "the planar robot's per-cycle algorithms allocated"
-    );
+    assert_eq!(planar_allocations, 0, "the planar robot's per-cycle algorithms allocated");
 
     // Dual numbers: q + ε q̇ gives exact time derivatives of everything in the sweep.
     let dual_allocations = count_allocations(|| {

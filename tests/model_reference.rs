@@ -37,9 +37,7 @@ fn lwr_gravity_matches_gaz_2016() {
     assert_printed(
         "g(q2 = 90°)",
         &m.gravity_torque(&q2_90()),
-        [
-            0.0, -47.27822, -0.40403, 13.36703, -0.40871, -0.28058, -0.00943,
-        ],
+        [0.0, -47.27822, -0.40403, 13.36703, -0.40871, -0.28058, -0.00943],
     );
 }
 
@@ -68,10 +66,7 @@ fn lwr_flange_poses_match() {
     let p0 = gaz.frame_pose(&SVector::zeros(), flange).translation.vector;
     assert!((p0 - Vector3::new(0.0, 0.0, 1.1785)).norm() < 1e-12, "{p0}");
     let p90 = gaz.frame_pose(&q2_90(), flange).translation.vector;
-    assert!(
-        (p90 - Vector3::new(-0.868, 0.0, 0.3105)).norm() < 1e-12,
-        "{p90}"
-    );
+    assert!((p90 - Vector3::new(-0.868, 0.0, 0.3105)).norm() < 1e-12, "{p90}");
     let pose = gaz.frame_pose(&SVector::from(Q0), flange).to_homogeneous();
     let printed = [
         [-0.68835, 0.72537, 0.00311, 0.48029],
@@ -113,14 +108,8 @@ fn planar6_geometry() {
     let g = m.gravity_torque(&SVector::<f64, 6>::zeros());
     assert!(g.norm() < 1e-12, "{g}");
     // Arm horizontal (q2 = 90°, the rest straight): joint 2 holds 5 kg at 1.25 m on average.
-    let g = m.gravity_torque(&SVector::from([
-        0.0,
-        std::f64::consts::FRAC_PI_2,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-    ]));
+    let g =
+        m.gravity_torque(&SVector::from([0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0]));
     // Pointing along −x, it is held by a clockwise (negative) torque.
     assert!((g[1] + 6.25 * 9.81).abs() < 1e-9, "{g}");
 }
@@ -133,12 +122,7 @@ fn energy<const N: usize>(model: &Model<N>, q: &SVector<f64, N>, dq: &SVector<f6
         .bodies()
         .iter()
         .zip(kin.body_pose.iter())
-        .map(|(b, pose)| {
-            -b.mass
-                * model
-                    .gravity()
-                    .dot(&pose.transform_point(&b.com.into()).coords)
-        })
+        .map(|(b, pose)| -b.mass * model.gravity().dot(&pose.transform_point(&b.com.into()).coords))
         .sum();
     0.5 * dq.dot(&(model.mass_matrix(q) * dq)) + potential
 }
@@ -155,12 +139,7 @@ fn energy_drift<const N: usize>(
     let steps = 10_000 * substeps;
     let h = 1e-3 / substeps as f64;
     let f = |q: &SVector<f64, N>, dq: &SVector<f64, N>| {
-        (
-            *dq,
-            model
-                .forward_dynamics(q, dq, &SVector::zeros())
-                .expect("M positive definite"),
-        )
+        (*dq, model.forward_dynamics(q, dq, &SVector::zeros()).expect("M positive definite"))
     };
     let (mut q, mut dq) = (q0, dq0);
     let e0 = energy(model, &q, &dq);
@@ -202,13 +181,7 @@ fn planar6_free_plant_conserves_energy() {
     let q0 = SVector::from([0.0, pi - 0.3, 0.2, -0.1, 0.3, 0.2]);
     let dq0 = SVector::from([0.2, 0.5, -0.3, 0.4, -0.2, 0.6]);
     let drift = energy_drift(&model, q0, dq0, 4);
-    assert!(
-        drift < 1e-6,
-        "relative energy drift {drift:e} with 0.25 ms steps"
-    );
+    assert!(drift < 1e-6, "relative energy drift {drift:e} with 0.25 ms steps");
     let plain = energy_drift(&model, q0, dq0, 1);
-    assert!(
-        plain < 1e-4,
-        "relative energy drift {plain:e} with 1 ms steps"
-    );
+    assert!(plain < 1e-4, "relative energy drift {plain:e} with 1 ms steps");
 }

@@ -43,9 +43,7 @@ fn load<const N: usize>(parts: &[String]) -> Result<Model<N>, ModelError> {
 }
 
 fn message<const N: usize>(parts: &[String]) -> String {
-    load::<N>(parts)
-        .expect_err("this URDF must be refused")
-        .to_string()
+    load::<N>(parts).expect_err("this URDF must be refused").to_string()
 }
 
 #[test]
@@ -63,11 +61,7 @@ fn fixed_joints_merge_into_their_parent_body_and_keep_their_frames() {
     // Body b = link b + tool: 2 kg with the COM between their COMs.
     let b = &model.bodies()[1];
     assert!((b.mass - 2.0).abs() < 1e-12);
-    assert!(
-        (b.com - Vector3::new(0.0, 0.0, 0.2)).norm() < 1e-12,
-        "{}",
-        b.com
-    );
+    assert!((b.com - Vector3::new(0.0, 0.0, 0.2)).norm() < 1e-12, "{}", b.com);
     let tool = model.frame_id("tool").unwrap();
     let pose = model.frame_pose(&SVector::<f64, 2>::zeros(), tool);
     assert!((pose.translation.vector - Vector3::new(0.0, 0.0, 0.6)).norm() < 1e-12);
@@ -105,27 +99,17 @@ fn refuses_a_tree_of_moving_joints() {
 
 #[test]
 fn refuses_a_branch_that_hides_a_moving_joint_behind_a_fixed_one() {
-    let extra = [
-        link("c"),
-        link("d"),
-        joint("fix", "fixed", "a", "c"),
-        joint("j3", "revolute", "c", "d"),
-    ];
+    let extra =
+        [link("c"), link("d"), joint("fix", "fixed", "a", "c"), joint("j3", "revolute", "c", "d")];
     let err = message::<3>(&arm(&extra));
-    assert!(
-        err.starts_with("link 'a' has moving joints on more than one branch"),
-        "{err}"
-    );
+    assert!(err.starts_with("link 'a' has moving joints on more than one branch"), "{err}");
 }
 
 #[test]
 fn refuses_mimic_joints() {
     let mut parts = arm(&[]);
     parts[4] = parts[4].replace("</joint>", r#"<mimic joint="j1" multiplier="1"/></joint>"#);
-    assert_eq!(
-        message::<2>(&parts),
-        "joint 'j2' mimics 'j1': mimic joints are not supported"
-    );
+    assert_eq!(message::<2>(&parts), "joint 'j2' mimics 'j1': mimic joints are not supported");
 }
 
 #[test]
@@ -193,10 +177,7 @@ fn refuses_unphysical_inertials() {
 
 #[test]
 fn refuses_a_wrong_number_of_joints() {
-    assert_eq!(
-        message::<7>(&arm(&[])),
-        "URDF has 2 moving joints, this model needs 7"
-    );
+    assert_eq!(message::<7>(&arm(&[])), "URDF has 2 moving joints, this model needs 7");
 }
 
 #[test]
@@ -241,11 +222,7 @@ fn refuses_bad_axes_and_limits() {
 fn refuses_unreadable_files() {
     let err =
         Model::<7>::from_urdf_file(std::path::Path::new("/nonexistent/robot.urdf")).unwrap_err();
-    assert!(
-        err.to_string()
-            .starts_with("cannot read URDF /nonexistent/robot.urdf: "),
-        "{err}"
-    );
+    assert!(err.to_string().starts_with("cannot read URDF /nonexistent/robot.urdf: "), "{err}");
 }
 
 #[test]
@@ -271,10 +248,7 @@ fn model_config_applies_gravity_armature_and_payload() {
         "#,
     )
     .unwrap();
-    assert_eq!(
-        config.armature,
-        Armature::PerJoint(vec![0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.02])
-    );
+    assert_eq!(config.armature, Armature::PerJoint(vec![0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.02]));
     assert_eq!(
         config.payload,
         Some(PayloadConfig {
@@ -298,11 +272,7 @@ fn model_config_errors_name_the_setting() {
     assert!(err.to_string().contains("unknown field `gravty`"), "{err}");
     let err = ModelConfig::from_toml_str("[model]\nurdf = \"x.urdf\"\ngravity = [0, -9.81]\n")
         .unwrap_err();
-    assert!(
-        err.to_string()
-            .starts_with("model setting 'model' = <toml>: "),
-        "{err}"
-    );
+    assert!(err.to_string().starts_with("model setting 'model' = <toml>: "), "{err}");
     let mut config =
         ModelConfig::from_toml_str("[model]\nurdf = \"x\"\narmature = [0.1, 0.2]\n").unwrap();
     config.urdf = common::repo_path("models/kuka_lwr4plus.urdf");

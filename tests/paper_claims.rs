@@ -15,10 +15,7 @@ fn setup() -> Setup {
 }
 
 fn level<'a>(report: &'a Report, run: &str, level: usize) -> &'a paper::LevelSummary {
-    &report
-        .summary(run)
-        .unwrap_or_else(|| panic!("no run '{run}'"))
-        .levels[level]
+    &report.summary(run).unwrap_or_else(|| panic!("no run '{run}'")).levels[level]
 }
 
 /// Simulation #1, 6 s: from the initial errors both controllers converge onto the moving
@@ -75,20 +72,10 @@ fn sim3_energies_of_undisturbed_levels() {
             i + 1
         );
     }
-    let peak = |run: &str| {
-        (0..5)
-            .map(|i| level(&report, run, i).peak_energy)
-            .fold(0.0, f64::max)
-    };
-    let (full, partial) = (
-        peak("feedback linearisation"),
-        peak("feedback linearisation, 95 %"),
-    );
+    let peak = |run: &str| (0..5).map(|i| level(&report, run, i).peak_energy).fold(0.0, f64::max);
+    let (full, partial) = (peak("feedback linearisation"), peak("feedback linearisation, 95 %"));
     assert!(full < 3.0, "FL with full feedback: {full} J");
-    assert!(
-        partial > 2.0 * full,
-        "FL with 95 %: {partial} J, full: {full} J"
-    );
+    assert!(partial > 2.0 * full, "FL with 95 %: {partial} J, full: {full} J");
 }
 
 /// Experiment #1 in full (12 s): the γ terms lower the maximum errors on levels 2 and 3 (at
@@ -100,24 +87,13 @@ fn lwr_exp1_gamma_helps_the_lower_levels_only() {
     for i in [1, 2] {
         let with = level(&report, "with γ", i).max_error;
         let without = level(&report, "without γ", i).max_error;
-        assert!(
-            1.5 * with < without,
-            "level {}: with γ {with:e}, without {without:e}",
-            i + 1
-        );
+        assert!(1.5 * with < without, "level {}: with γ {with:e}, without {without:e}", i + 1);
     }
     let with = &report.outcomes[0].trace.error[0];
     let without = &report.outcomes[1].trace.error[0];
     let max = with.iter().copied().fold(0.0, f64::max);
-    let diff = with
-        .iter()
-        .zip(without)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
-    assert!(
-        diff <= 0.01 * max,
-        "level 1 differs by {diff:e} (max error {max:e})"
-    );
+    let diff = with.iter().zip(without).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(diff <= 0.01 * max, "level 1 differs by {diff:e} (max error {max:e})");
 }
 
 /// The strict hierarchy in the closed loop with the true velocities: level 1's error trace
@@ -130,20 +106,9 @@ fn level_one_trace_does_not_see_gamma() {
     }
     let report = Report::simulate("lwr-exp1", runs).unwrap();
     let (a, b) = (&report.outcomes[0].trace, &report.outcomes[1].trace);
-    let level1 = a.error[0]
-        .iter()
-        .zip(&b.error[0])
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max);
-    let level2 = a.error[1]
-        .iter()
-        .zip(&b.error[1])
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max);
-    assert!(
-        level1 < 1e-3 * level2,
-        "level 1 differs by {level1:e}, level 2 by {level2:e}"
-    );
+    let level1 = a.error[0].iter().zip(&b.error[0]).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let level2 = a.error[1].iter().zip(&b.error[1]).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert!(level1 < 1e-3 * level2, "level 1 differs by {level1:e}, level 2 by {level2:e}");
 }
 
 /// Case 2 under constant external forces settles where every level's spring balances its
@@ -159,14 +124,8 @@ fn case_two_settles_at_the_static_balance() {
             force: Vector3::new(8.0, -6.0, 0.0),
             torque: Vector3::new(0.0, 0.0, 1.5),
         }),
-        ScheduledLoad::always(Load::JointTorque {
-            joint: 2,
-            torque: 4.0,
-        }),
-        ScheduledLoad::always(Load::JointTorque {
-            joint: 0,
-            torque: 10.0,
-        }),
+        ScheduledLoad::always(Load::JointTorque { joint: 2, torque: 4.0 }),
+        ScheduledLoad::always(Load::JointTorque { joint: 0, torque: 10.0 }),
     ];
     let mut residuals = Vec::new();
     for case2 in [true, false] {
@@ -194,16 +153,8 @@ fn case_two_settles_at_the_static_balance() {
         let spring = controller.hierarchy().stiffness() * controller.output.error;
         residuals.push((spring - f_ext).norm() / f_ext.norm());
     }
-    assert!(
-        residuals[0] < 1e-3,
-        "case 2: |K x̃ − F_ext| / |F_ext| = {:e}",
-        residuals[0]
-    );
-    assert!(
-        residuals[1] > 1e-2,
-        "case 1 cross-couples: {:e}",
-        residuals[1]
-    );
+    assert!(residuals[0] < 1e-3, "case 2: |K x̃ − F_ext| / |F_ext| = {:e}", residuals[0]);
+    assert!(residuals[1] > 1e-2, "case 1 cross-couples: {:e}", residuals[1]);
 }
 
 /// The plant integrator inside the closed loop: halving the RK4 step of simulation #1's
@@ -243,11 +194,7 @@ fn montecarlo_small() {
     let (proposed, fl) = (&a.controllers[0], &a.controllers[1]);
     assert_eq!(proposed.label, "proposed");
     for i in [1, 4] {
-        assert!(
-            proposed.average_error[i] < fl.average_error[i],
-            "level {}",
-            i + 1
-        );
+        assert!(proposed.average_error[i] < fl.average_error[i], "level {}", i + 1);
     }
     let (m1, _) = paper::montecarlo_draw(&setup, 7, 0).unwrap();
     let (m2, _) = paper::montecarlo_draw(&setup, 7, 1).unwrap();

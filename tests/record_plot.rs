@@ -10,9 +10,7 @@ use lwrd::record::plot::{
 
 /// A fresh directory for one test's files, under Cargo's scratch directory.
 fn out_dir(test: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("record_plot")
-        .join(test);
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("record_plot").join(test);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
@@ -34,9 +32,7 @@ impl Image {
         let width = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
         let height = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
         // And the whole file through a decoder.
-        let mut reader = png::Decoder::new(std::io::Cursor::new(bytes))
-            .read_info()
-            .unwrap();
+        let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
         let mut rgb = vec![0; reader.output_buffer_size().unwrap()];
         let info = reader.next_frame(&mut rgb).unwrap();
         assert_eq!((info.width, info.height), (width, height));
@@ -79,18 +75,14 @@ impl Image {
 }
 
 fn linspace(t0: f64, t1: f64, n: usize) -> Vec<f64> {
-    (0..n)
-        .map(|i| t0 + (t1 - t0) * i as f64 / (n - 1) as f64)
-        .collect()
+    (0..n).map(|i| t0 + (t1 - t0) * i as f64 / (n - 1) as f64).collect()
 }
 
 /// The figure the paper's simulations draw: errors, a NaN-holed series, energies on a log axis.
 fn paper_like_figure(n: usize) -> Figure {
     let t = linspace(0.0, 10.0, n);
     let decay = |k: f64, w: f64, phase: f64| -> Vec<f64> {
-        t.iter()
-            .map(|&t| 0.05 * (-k * t).exp() * (w * t + phase).sin())
-            .collect()
+        t.iter().map(|&t| 0.05 * (-k * t).exp() * (w * t + phase).sin()).collect()
     };
     let mut holed: Vec<f64> = t.iter().map(|&t| 0.02 * (1.3 * t).cos()).collect();
     for v in &mut holed[n / 3..n / 3 + n / 20] {
@@ -164,10 +156,7 @@ fn three_panel_figure_is_a_png_of_the_requested_size_with_text_and_curves() {
     assert!(colours > 50, "only {colours} distinct colours");
     // The figure title is dark text in the top strip.
     let title_ink = image.dark_pixels(0..40);
-    assert!(
-        title_ink > 200,
-        "{title_ink} dark pixels in the title strip"
-    );
+    assert!(title_ink > 200, "{title_ink} dark pixels in the title strip");
     // The first three palette colours are drawn in the first panel.
     for rgb in [[31, 119, 180], [255, 127, 14], [44, 160, 44]] {
         let n = image.pixels_near(40..260, 0..1000, rgb);
@@ -325,11 +314,7 @@ fn renders_with_no_system_font_lookup() {
     const CHILD: &str = "LWRD_PLOT_NO_FONTS_CHILD";
     if std::env::var_os(CHILD).is_none() {
         let output = std::process::Command::new(std::env::current_exe().unwrap())
-            .args([
-                "renders_with_no_system_font_lookup",
-                "--exact",
-                "--nocapture",
-            ])
+            .args(["renders_with_no_system_font_lookup", "--exact", "--nocapture"])
             .env(CHILD, "1")
             .env("FONTCONFIG_FILE", "/nonexistent/fonts.conf")
             .env("FONTCONFIG_PATH", "/nonexistent")
@@ -354,10 +339,7 @@ fn renders_with_no_system_font_lookup() {
     if cfg!(target_os = "linux") {
         let maps = std::fs::read_to_string("/proc/self/maps").unwrap();
         for needle in ["fontconfig", "freetype", ".ttf", ".otf", "/fonts/"] {
-            assert!(
-                !maps.contains(needle),
-                "{needle} mapped into the process:\n{maps}"
-            );
+            assert!(!maps.contains(needle), "{needle} mapped into the process:\n{maps}");
         }
     }
 }

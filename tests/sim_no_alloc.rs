@@ -21,10 +21,8 @@ static ALLOCATOR: AllocDisabler = AllocDisabler;
 
 #[test]
 fn simulation_steps_do_not_allocate() {
-    let model: Model<7> = ModelConfig::load(&repo_path("config/model-lwr.toml"))
-        .unwrap()
-        .build()
-        .unwrap();
+    let model: Model<7> =
+        ModelConfig::load(&repo_path("config/model-lwr.toml")).unwrap().build().unwrap();
     let tcp = model.frame_id("tcp").unwrap();
     let q0 = SVector::from(Q0);
     let mut plant = Plant::new(model, q0, SVector::zeros()).unwrap();
@@ -42,21 +40,9 @@ fn simulation_steps_do_not_allocate() {
         }))
         .unwrap();
     plant
-        .add_load(ScheduledLoad::new(
-            2.0,
-            6.0,
-            Load::JointTorque {
-                joint: 2,
-                torque: 1.0,
-            },
-        ))
+        .add_load(ScheduledLoad::new(2.0, 6.0, Load::JointTorque { joint: 2, torque: 1.0 }))
         .unwrap();
-    let mut sensor = Sensor::new(SensorConfig {
-        noise_std: 1e-5,
-        quantum: 1e-6,
-        seed: 7,
-    })
-    .unwrap();
+    let mut sensor = Sensor::new(SensorConfig { noise_std: 1e-5, quantum: 1e-6, seed: 7 }).unwrap();
     let mut velocity = VelocityEstimator::new(Some(200.0)).unwrap();
     let dt = 1e-3;
 
@@ -79,8 +65,5 @@ fn simulation_steps_do_not_allocate() {
     // The counter works: an allocation inside is seen.
     reset_violation_count();
     assert_no_alloc(|| black_box(vec![1u8; 16]));
-    assert!(
-        violation_count() > 0,
-        "the allocation counter must see a Vec"
-    );
+    assert!(violation_count() > 0, "the allocation counter must see a Vec");
 }

@@ -17,10 +17,7 @@ const DT: f64 = 1e-3;
 
 /// The LWR as `config/model-lwr.toml` builds it: armature 0.01 kg·m² per joint.
 fn lwr_with_armature() -> Model<7> {
-    ModelConfig::load(&repo_path("config/model-lwr.toml"))
-        .unwrap()
-        .build()
-        .unwrap()
+    ModelConfig::load(&repo_path("config/model-lwr.toml")).unwrap().build().unwrap()
 }
 
 fn planar_state() -> (SVector<f64, 6>, SVector<f64, 6>) {
@@ -43,9 +40,7 @@ fn planar_run(substeps: usize) -> (SVector<f64, 6>, SVector<f64, 6>) {
     let g0 = model.gravity_torque(&q0);
     let mut plant = Plant::new(model, q0, dq0).unwrap();
     plant.set_substeps(substeps);
-    plant
-        .set_friction(Friction::viscous(SVector::from_element(0.2)))
-        .unwrap();
+    plant.set_friction(Friction::viscous(SVector::from_element(0.2))).unwrap();
     plant
         .add_load(ScheduledLoad::new(
             0.2,
@@ -83,10 +78,7 @@ fn rk4_is_fourth_order() {
     for w in errors.windows(2) {
         let order = (w[0] / w[1]).log2();
         eprintln!("observed order {order:.3}");
-        assert!(
-            (3.5..=4.5).contains(&order),
-            "observed order {order} from errors {errors:?}"
-        );
+        assert!((3.5..=4.5).contains(&order), "observed order {order} from errors {errors:?}");
     }
     assert!(errors[0] > 1e-12, "the test must see the truncation error");
 }
@@ -100,17 +92,11 @@ fn step_errors_keep_the_state() {
     assert_eq!(plant.step(&tau, 0.0), Err(SimError::BadStep { dt: 0.0 }));
     let mut bad = tau;
     bad[2] = f64::NAN;
-    assert!(matches!(
-        plant.step(&bad, DT),
-        Err(SimError::BadTorque { joint: 2, .. })
-    ));
+    assert!(matches!(plant.step(&bad, DT), Err(SimError::BadTorque { joint: 2, .. })));
     // A torque so large that the state overflows.
     let huge = SVector::from_element(1e308);
     let err = plant.step(&huge, DT).unwrap_err();
-    assert!(
-        matches!(err, SimError::NonFinite { .. } | SimError::Singular { .. }),
-        "{err}"
-    );
+    assert!(matches!(err, SimError::NonFinite { .. } | SimError::Singular { .. }), "{err}");
     assert_eq!((*plant.q(), *plant.dq(), plant.t()), (q0, dq0, 0.0));
     assert!(Plant::new(planar6(), q0 * f64::NAN, dq0).is_err());
 }
@@ -128,9 +114,7 @@ fn viscous_friction_dissipates_monotonically() {
     let (q0, dq0) = planar_state();
     let c = 10.0;
     let mut plant = Plant::new(planar6(), q0, dq0 * 2.0).unwrap();
-    plant
-        .set_friction(Friction::viscous(SVector::from_element(c)))
-        .unwrap();
+    plant.set_friction(Friction::viscous(SVector::from_element(c))).unwrap();
     let mut kinetic = plant.kinetic_energy();
     let initial = kinetic;
     let mut power = c * plant.dq().norm_squared();
@@ -204,10 +188,7 @@ fn coulomb_friction_has_the_right_sign_and_saturates() {
     assert!(plant.kinetic_energy() < 2e-2 * initial);
     let mut bad = coulomb;
     bad.coulomb_velocity = 0.0;
-    assert!(matches!(
-        plant.set_friction(bad),
-        Err(SimError::BadFriction { .. })
-    ));
+    assert!(matches!(plant.set_friction(bad), Err(SimError::BadFriction { .. })));
 }
 
 // ---------------------------------------------------------------------------------------
@@ -230,18 +211,9 @@ fn loads_map_to_joint_torques_inside_their_windows() {
     let tcp = model.frame_id("tcp").unwrap();
     let q = SVector::from(Q0) + SVector::from([0.1, -0.2, 0.3, 0.1, 0.2, -0.3, 0.5]);
     let mut plant = Plant::new(model.clone(), q, SVector::zeros()).unwrap();
+    plant.add_load(ScheduledLoad::new(0.1, 0.2, wrench_load(tcp))).unwrap();
     plant
-        .add_load(ScheduledLoad::new(0.1, 0.2, wrench_load(tcp)))
-        .unwrap();
-    plant
-        .add_load(ScheduledLoad::new(
-            0.15,
-            0.3,
-            Load::JointTorque {
-                joint: 1,
-                torque: 1.5,
-            },
-        ))
+        .add_load(ScheduledLoad::new(0.15, 0.3, Load::JointTorque { joint: 1, torque: 1.5 }))
         .unwrap();
 
     let (f, n) = (Vector3::new(3.0, -2.0, 5.0), Vector3::new(0.4, 0.1, -0.3));
@@ -251,10 +223,7 @@ fn loads_map_to_joint_torques_inside_their_windows() {
     let by_virtual_work = SVector::<f64, 7>::from_fn(|k, _| {
         let mut dq = SVector::<f64, 7>::zeros();
         dq[k] = eps;
-        let (plus, minus) = (
-            model.frame_pose(&(q + dq), tcp),
-            model.frame_pose(&(q - dq), tcp),
-        );
+        let (plus, minus) = (model.frame_pose(&(q + dq), tcp), model.frame_pose(&(q - dq), tcp));
         let dp = (plus.translation.vector - minus.translation.vector) / (2.0 * eps);
         // The small turn R₊ R₋ᵀ ≈ I + [2ε ω]×; its skew part (not the acos of the trace,
         // which loses half the digits at small angles) gives ω.
@@ -273,25 +242,15 @@ fn loads_map_to_joint_torques_inside_their_windows() {
     let close = |a: SVector<f64, 7>, b: SVector<f64, 7>, tol: f64| (a - b).norm() <= tol;
     assert_eq!(at(0.05), SVector::<f64, 7>::zeros(), "before both windows");
     assert!(close(at(0.1), by_jacobian, 1e-12), "wrench from its start");
-    assert!(
-        close(at(0.1), by_virtual_work, 1e-7),
-        "virtual work {by_virtual_work} vs {}",
-        at(0.1)
-    );
+    assert!(close(at(0.1), by_virtual_work, 1e-7), "virtual work {by_virtual_work} vs {}", at(0.1));
     assert!(close(at(0.15), by_jacobian + joint, 1e-12), "both");
-    assert!(
-        close(at(0.2), joint, 1e-12),
-        "the wrench's end is exclusive"
-    );
+    assert!(close(at(0.2), joint, 1e-12), "the wrench's end is exclusive");
     assert_eq!(at(0.3), SVector::<f64, 7>::zeros(), "after both windows");
 
     // Refusals.
     let mut p = plant.clone();
     assert_eq!(
-        p.add_load(ScheduledLoad::always(Load::JointTorque {
-            joint: 7,
-            torque: 1.0
-        })),
+        p.add_load(ScheduledLoad::always(Load::JointTorque { joint: 7, torque: 1.0 })),
         Err(SimError::UnknownJoint { joint: 7, dof: 7 })
     );
     assert!(matches!(
@@ -310,9 +269,7 @@ fn a_compensated_wrench_keeps_the_robot_still() {
     let tcp = model.frame_id("tcp").unwrap();
     let q0 = SVector::from(Q0);
     let mut plant = Plant::new(model, q0, SVector::zeros()).unwrap();
-    plant
-        .add_load(ScheduledLoad::always(wrench_load(tcp)))
-        .unwrap();
+    plant.add_load(ScheduledLoad::always(wrench_load(tcp))).unwrap();
     let mut free = plant.clone();
     for _ in 0..1000 {
         let (q, t) = (*plant.q(), plant.t());
@@ -333,31 +290,16 @@ fn a_compensated_wrench_keeps_the_robot_still() {
 
     let mut plant = Plant::new(lwr_with_armature(), q0, SVector::zeros()).unwrap();
     plant
-        .add_load(ScheduledLoad::new(
-            0.1,
-            0.2,
-            Load::JointTorque {
-                joint: 0,
-                torque: 1.0,
-            },
-        ))
+        .add_load(ScheduledLoad::new(0.1, 0.2, Load::JointTorque { joint: 0, torque: 1.0 }))
         .unwrap();
     while plant.t() < 0.1 - 1e-9 {
         let tau = plant.model().gravity_torque(plant.q());
         plant.step(&tau, DT).unwrap();
     }
-    assert!(
-        plant.dq().norm() < 1e-12,
-        "nothing before 0.1 s: {}",
-        plant.dq()
-    );
+    assert!(plant.dq().norm() < 1e-12, "nothing before 0.1 s: {}", plant.dq());
     let tau = plant.model().gravity_torque(plant.q());
     plant.step(&tau, DT).unwrap();
-    assert!(
-        plant.dq()[0] > 1e-4,
-        "the load acts from 0.1 s: {}",
-        plant.dq()
-    );
+    assert!(plant.dq()[0] > 1e-4, "the load acts from 0.1 s: {}", plant.dq());
 }
 
 // ---------------------------------------------------------------------------------------
@@ -374,11 +316,7 @@ fn sensor_rounds_to_f32_and_to_its_grid() {
     assert!((m - q).amax() <= 1.5 * f32::EPSILON as f64 * 0.5);
 
     let quantum = 2.0 * PI / 2f64.powi(16);
-    let mut grid = Sensor::new(SensorConfig {
-        quantum,
-        ..SensorConfig::default()
-    })
-    .unwrap();
+    let mut grid = Sensor::new(SensorConfig { quantum, ..SensorConfig::default() }).unwrap();
     for i in 0..1000 {
         let q =
             SVector::<f64, 7>::from_fn(|k, _| -2.0 + 4.0 * ((i * 7 + k) as f64 * 0.618).fract());
@@ -386,18 +324,12 @@ fn sensor_rounds_to_f32_and_to_its_grid() {
         for k in 0..7 {
             let steps = m[k] / quantum;
             let f32_slack = f32::EPSILON as f64 * m[k].abs();
-            assert!(
-                (steps - steps.round()).abs() * quantum <= f32_slack,
-                "on the grid"
-            );
+            assert!((steps - steps.round()).abs() * quantum <= f32_slack, "on the grid");
             assert!((m[k] - q[k]).abs() <= 0.5 * quantum + f32_slack, "nearest");
         }
     }
     assert!(matches!(
-        Sensor::<7>::new(SensorConfig {
-            noise_std: -1.0,
-            ..SensorConfig::default()
-        }),
+        Sensor::<7>::new(SensorConfig { noise_std: -1.0, ..SensorConfig::default() }),
         Err(SimError::BadSensor { .. })
     ));
 }
@@ -405,20 +337,13 @@ fn sensor_rounds_to_f32_and_to_its_grid() {
 #[test]
 fn sensor_noise_has_the_requested_statistics_and_is_reproducible() {
     let std = 1e-3;
-    let config = SensorConfig {
-        noise_std: std,
-        quantum: 0.0,
-        seed: 42,
-    };
+    let config = SensorConfig { noise_std: std, quantum: 0.0, seed: 42 };
     let q = SVector::<f64, 3>::from([0.5, -1.0, 2.0]);
     let n = 20_000;
     let mut sensor = Sensor::new(config).unwrap();
     let draws: Vec<SVector<f64, 3>> = (0..n).map(|_| sensor.measure(&q) - q).collect();
     let mean = draws.iter().sum::<SVector<f64, 3>>() / n as f64;
-    let var = draws
-        .iter()
-        .map(|d| (d - mean).component_mul(&(d - mean)))
-        .sum::<SVector<f64, 3>>()
+    let var = draws.iter().map(|d| (d - mean).component_mul(&(d - mean))).sum::<SVector<f64, 3>>()
         / (n - 1) as f64;
     let corr = draws.iter().map(|d| d[0] * d[1]).sum::<f64>() / n as f64 / (std * std);
     eprintln!(
@@ -438,10 +363,7 @@ fn sensor_noise_has_the_requested_statistics_and_is_reproducible() {
         (0..100).map(|_| s.measure(&q)).collect::<Vec<_>>()
     };
     assert_eq!(stream(42), stream(42), "same seed, same stream");
-    assert_eq!(
-        stream(42)[..],
-        draws[..100].iter().map(|d| d + q).collect::<Vec<_>>()[..]
-    );
+    assert_eq!(stream(42)[..], draws[..100].iter().map(|d| d + q).collect::<Vec<_>>()[..]);
     assert_ne!(stream(42), stream(43));
     let mut s = Sensor::new(config).unwrap();
     let first = s.measure(&q);
@@ -459,24 +381,14 @@ fn velocity_estimate_is_exact_on_a_ramp_with_gaps() {
     for cutoff in [None, Some(200.0), Some(20.0)] {
         let mut est = VelocityEstimator::new(cutoff).unwrap();
         let mut t = 0.0;
-        assert_eq!(
-            est.update(&offset, DT),
-            SVector::<f64, 3>::zeros(),
-            "first call"
-        );
+        assert_eq!(est.update(&offset, DT), SVector::<f64, 3>::zeros(), "first call");
         // Periods with gaps (lost datagrams) and a jittered one.
-        for (i, dt) in [1e-3, 1e-3, 2e-3, 1e-3, 3e-3, 1e-3, 0.9e-3]
-            .iter()
-            .cycle()
-            .take(50)
-            .enumerate()
+        for (i, dt) in
+            [1e-3, 1e-3, 2e-3, 1e-3, 3e-3, 1e-3, 0.9e-3].iter().cycle().take(50).enumerate()
         {
             t += dt;
             let v = est.update(&(offset + slope * t), *dt);
-            assert!(
-                (v - slope).amax() < 1e-10,
-                "cutoff {cutoff:?}, step {i}: {v}"
-            );
+            assert!((v - slope).amax() < 1e-10, "cutoff {cutoff:?}, step {i}: {v}");
         }
         // A repeated datagram (dt = 0) changes nothing.
         let before = *est.estimate();
@@ -484,11 +396,7 @@ fn velocity_estimate_is_exact_on_a_ramp_with_gaps() {
         t += DT;
         assert!((est.update(&(offset + slope * t), DT) - slope).amax() < 1e-10);
         est.reset();
-        assert_eq!(
-            est.update(&offset, DT),
-            SVector::<f64, 3>::zeros(),
-            "after reset"
-        );
+        assert_eq!(est.update(&offset, DT), SVector::<f64, 3>::zeros(), "after reset");
     }
     assert!(VelocityEstimator::<3>::new(Some(0.0)).is_err());
     assert!(VelocityEstimator::<3>::new(Some(f64::NAN)).is_err());
@@ -571,10 +479,7 @@ fn velocity_filter_matches_the_first_order_low_pass() {
             let h = match cutoff {
                 Some(fc) => {
                     let a = (-2.0 * PI * fc * DT).exp();
-                    div(
-                        mul(diff, ((1.0 - a) / DT, 0.0)),
-                        (1.0 - a * z_inv.0, -a * z_inv.1),
-                    )
+                    div(mul(diff, ((1.0 - a) / DT, 0.0)), (1.0 - a * z_inv.0, -a * z_inv.1))
                 }
                 None => diff,
             };
@@ -630,11 +535,7 @@ fn table_iii_loop(
         let out = c.step(p.q(), p.dq(), &desired, None);
         let e = &out.error;
         (
-            [
-                e.fixed_rows::<3>(0).norm(),
-                e.fixed_rows::<3>(3).norm(),
-                e[6].abs(),
-            ],
+            [e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm(), e[6].abs()],
             out.energy.iter().sum::<f64>(),
         )
     };
@@ -650,11 +551,7 @@ fn table_iii_loop(
     let steps = (duration / DT).round() as usize;
     for _ in 0..steps {
         let q = sensor.measure(plant.q());
-        let dq = if true_velocity {
-            *plant.dq()
-        } else {
-            velocity.update(&q, DT)
-        };
+        let dq = if true_velocity { *plant.dq() } else { velocity.update(&q, DT) };
         let tau = controller.step(&q, &dq, &desired, None).tau;
         if let Err(e) = plant.step(&tau, DT) {
             result.failure = Some(e.to_string());
@@ -696,10 +593,7 @@ fn table_iii_loop_converges_at_1_khz_with_armature() {
         assert!(joint < 1e-2, "joint 1 error {joint} rad");
         let [start, max, end] = r.energy;
         assert!(end < 1e-6 * start, "Σ V_i {start} J → {end} J");
-        assert!(
-            max <= start * (1.0 + 1e-3),
-            "Σ V_i rose to {max} J from {start} J"
-        );
+        assert!(max <= start * (1.0 + 1e-3), "Σ V_i rose to {max} J from {start} J");
     }
 }
 
@@ -715,11 +609,7 @@ fn table_iii_loop_diverges_at_1_khz_without_armature() {
     for true_velocity in [false, true] {
         let model = common::lwr();
         assert_eq!(model.armature(), &[0.0; 7]);
-        let sensor = if true_velocity {
-            Sensor::ideal()
-        } else {
-            Sensor::robot()
-        };
+        let sensor = if true_velocity { Sensor::ideal() } else { Sensor::robot() };
         let r = table_iii_loop(model, sensor, None, true_velocity, 3.0);
         eprintln!("without armature, true velocity {true_velocity}: {r:?}");
         let diverged_at = r.diverged_at.expect("Σ V_i must grow past 100× its start");

@@ -33,12 +33,8 @@ fn bench_msr(c: &mut Criterion) {
     let bytes = msr.to_bytes();
     let mut buf = [0u8; MSR_SIZE];
     let mut group = c.benchmark_group("msr");
-    group.bench_function("decode", |b| {
-        b.iter(|| MsrDatagram::decode(black_box(&bytes)).unwrap())
-    });
-    group.bench_function("encode", |b| {
-        b.iter(|| black_box(&msr).encode(black_box(&mut buf)))
-    });
+    group.bench_function("decode", |b| b.iter(|| MsrDatagram::decode(black_box(&bytes)).unwrap()));
+    group.bench_function("encode", |b| b.iter(|| black_box(&msr).encode(black_box(&mut buf))));
     group.bench_function("decode+check_finite+encode", |b| {
         b.iter(|| {
             let m = MsrDatagram::decode(black_box(&bytes)).unwrap();
@@ -54,12 +50,8 @@ fn bench_cmd(c: &mut Criterion) {
     let bytes = cmd.to_bytes();
     let mut buf = [0u8; CMD_SIZE];
     let mut group = c.benchmark_group("cmd");
-    group.bench_function("decode", |b| {
-        b.iter(|| CmdDatagram::decode(black_box(&bytes)).unwrap())
-    });
-    group.bench_function("encode", |b| {
-        b.iter(|| black_box(&cmd).encode(black_box(&mut buf)))
-    });
+    group.bench_function("decode", |b| b.iter(|| CmdDatagram::decode(black_box(&bytes)).unwrap()));
+    group.bench_function("encode", |b| b.iter(|| black_box(&cmd).encode(black_box(&mut buf))));
     group.bench_function("decode+check_finite+encode", |b| {
         b.iter(|| {
             let c = CmdDatagram::decode(black_box(&bytes)).unwrap();

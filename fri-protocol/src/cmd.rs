@@ -77,11 +77,7 @@ impl Default for CmdDatagram {
     /// All zeros and no flags, with a valid command header (size 376, id 0x1005,
     /// counters 0).
     fn default() -> Self {
-        Self {
-            header: Header::cmd(0, 0),
-            krl: KrlData::default(),
-            command: CommandData::default(),
-        }
+        Self { header: Header::cmd(0, 0), krl: KrlData::default(), command: CommandData::default() }
     }
 }
 
@@ -106,10 +102,9 @@ impl CmdDatagram {
     ///
     /// No allocation, no lock, no system call; a fixed amount of work.
     pub fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
-        let buf: &[u8; CMD_SIZE] = bytes.try_into().map_err(|_| DecodeError::WrongLength {
-            expected: CMD_SIZE,
-            actual: bytes.len(),
-        })?;
+        let buf: &[u8; CMD_SIZE] = bytes
+            .try_into()
+            .map_err(|_| DecodeError::WrongLength { expected: CMD_SIZE, actual: bytes.len() })?;
         Self::decode_array(buf)
     }
 
@@ -140,11 +135,7 @@ impl CmdDatagram {
             cart_stiffness: CartVector(get_f32s(buf, off::CART_STIFFNESS)),
             cart_damping: CartVector(get_f32s(buf, off::CART_DAMPING)),
         };
-        Ok(Self {
-            header,
-            krl,
-            command,
-        })
+        Ok(Self { header, krl, command })
     }
 
     /// Encodes the datagram into `buf`, overwriting all 376 bytes.

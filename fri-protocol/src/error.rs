@@ -64,11 +64,7 @@ pub struct NonFinite {
 pub(crate) fn check_finite_slice(field: &'static str, values: &[f32]) -> Result<(), NonFinite> {
     for (index, &value) in values.iter().enumerate() {
         if !value.is_finite() {
-            return Err(NonFinite {
-                field,
-                index,
-                value,
-            });
+            return Err(NonFinite { field, index, value });
         }
     }
     Ok(())

@@ -69,11 +69,7 @@ impl Frame {
 
     /// The translation \[m\] (indices 3, 7, 11).
     pub fn translation(&self) -> Vector3<f64> {
-        Vector3::new(
-            f64::from(self.0[3]),
-            f64::from(self.0[7]),
-            f64::from(self.0[11]),
-        )
+        Vector3::new(f64::from(self.0[3]), f64::from(self.0[7]), f64::from(self.0[11]))
     }
 
     /// The frame as an isometry.
@@ -89,10 +85,7 @@ impl Frame {
     pub fn to_isometry(&self) -> Isometry3<f64> {
         let rotation = Rotation3::from_matrix_unchecked(self.rotation());
         let q = UnitQuaternion::from_rotation_matrix(&rotation).into_inner();
-        Isometry3::from_parts(
-            Translation3::from(self.translation()),
-            Unit::new_normalize(q),
-        )
+        Isometry3::from_parts(Translation3::from(self.translation()), Unit::new_normalize(q))
     }
 }
 
@@ -123,21 +116,13 @@ impl CartVector {
 
     /// The linear part (x, y, z), e.g. the force \[N\] of a wrench.
     pub fn linear(&self) -> Vector3<f64> {
-        Vector3::new(
-            f64::from(self.0[0]),
-            f64::from(self.0[1]),
-            f64::from(self.0[2]),
-        )
+        Vector3::new(f64::from(self.0[0]), f64::from(self.0[1]), f64::from(self.0[2]))
     }
 
     /// The angular part in conventional order (about x, y, z), e.g. the torque \[Nm\] of a
     /// wrench. Reads wire indices 5, 4, 3.
     pub fn angular(&self) -> Vector3<f64> {
-        Vector3::new(
-            f64::from(self.0[5]),
-            f64::from(self.0[4]),
-            f64::from(self.0[3]),
-        )
+        Vector3::new(f64::from(self.0[5]), f64::from(self.0[4]), f64::from(self.0[3]))
     }
 
     /// The vector in conventional order (x y z, rx ry rz).
@@ -178,17 +163,13 @@ impl Jacobian {
 
     /// Builds the wire form from a matrix with rows in KUKA order (x y z, rz ry rx).
     pub fn from_kuka_order(m: &SMatrix<f64, 6, NUM_JOINTS>) -> Self {
-        Self(core::array::from_fn(|k| {
-            m[(k / NUM_JOINTS, k % NUM_JOINTS)] as f32
-        }))
+        Self(core::array::from_fn(|k| m[(k / NUM_JOINTS, k % NUM_JOINTS)] as f32))
     }
 
     /// Builds the wire form from a matrix with rows in conventional order
     /// (x y z, rx ry rz); this is what a simulated controller writes.
     pub fn from_conventional(m: &SMatrix<f64, 6, NUM_JOINTS>) -> Self {
-        Self(core::array::from_fn(|k| {
-            m[(SWAP_ROT_ORDER[k / NUM_JOINTS], k % NUM_JOINTS)] as f32
-        }))
+        Self(core::array::from_fn(|k| m[(SWAP_ROT_ORDER[k / NUM_JOINTS], k % NUM_JOINTS)] as f32))
     }
 }
 
@@ -212,8 +193,6 @@ impl MassMatrix {
 
     /// Builds the wire form (row-major) from a matrix.
     pub fn from_matrix(m: &SMatrix<f64, NUM_JOINTS, NUM_JOINTS>) -> Self {
-        Self(core::array::from_fn(|k| {
-            m[(k / NUM_JOINTS, k % NUM_JOINTS)] as f32
-        }))
+        Self(core::array::from_fn(|k| m[(k / NUM_JOINTS, k % NUM_JOINTS)] as f32))
     }
 }

@@ -104,11 +104,7 @@ pub struct KrlData {
 impl KrlData {
     /// Bit `index` of `bool_data`, i.e. KRL `…_BOOL[index + 1]`; `None` if `index >= 16`.
     pub const fn bool_at(&self, index: usize) -> Option<bool> {
-        if index < USER_DATA_SIZE {
-            Some(self.bool_data & (1 << index) != 0)
-        } else {
-            None
-        }
+        if index < USER_DATA_SIZE { Some(self.bool_data & (1 << index) != 0) } else { None }
     }
 
     /// Sets bit `index` of `bool_data` (KRL `…_BOOL[index + 1]`).

@@ -178,10 +178,9 @@ impl MsrDatagram {
     ///
     /// No allocation, no lock, no system call; a fixed amount of work.
     pub fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
-        let buf: &[u8; MSR_SIZE] = bytes.try_into().map_err(|_| DecodeError::WrongLength {
-            expected: MSR_SIZE,
-            actual: bytes.len(),
-        })?;
+        let buf: &[u8; MSR_SIZE] = bytes
+            .try_into()
+            .map_err(|_| DecodeError::WrongLength { expected: MSR_SIZE, actual: bytes.len() })?;
         Self::decode_array(buf)
     }
 
@@ -203,20 +202,14 @@ impl MsrDatagram {
         let krl = KrlData::decode(buf);
 
         let state_raw = get_u16(buf, off::STATE);
-        let state = FriState::from_u16(state_raw).ok_or(DecodeError::InvalidEnum {
-            field: "interface.state",
-            value: state_raw,
-        })?;
+        let state = FriState::from_u16(state_raw)
+            .ok_or(DecodeError::InvalidEnum { field: "interface.state", value: state_raw })?;
         let quality_raw = get_u16(buf, off::QUALITY);
-        let quality = Quality::from_u16(quality_raw).ok_or(DecodeError::InvalidEnum {
-            field: "interface.quality",
-            value: quality_raw,
-        })?;
+        let quality = Quality::from_u16(quality_raw)
+            .ok_or(DecodeError::InvalidEnum { field: "interface.quality", value: quality_raw })?;
         let control_raw = get_u16(buf, off::CONTROL);
-        let control = ControlStrategy::from_u16(control_raw).ok_or(DecodeError::InvalidEnum {
-            field: "robot.control",
-            value: control_raw,
-        })?;
+        let control = ControlStrategy::from_u16(control_raw)
+            .ok_or(DecodeError::InvalidEnum { field: "robot.control", value: control_raw })?;
 
         let interface = InterfaceState {
             timestamp: get_f32(buf, off::TIMESTAMP),
@@ -254,13 +247,7 @@ impl MsrDatagram {
             mass_matrix: MassMatrix(get_f32s(buf, off::MASS_MATRIX)),
             gravity: get_f32s(buf, off::GRAVITY),
         };
-        Ok(Self {
-            header,
-            krl,
-            interface,
-            robot,
-            data,
-        })
+        Ok(Self { header, krl, interface, robot, data })
     }
 
     /// Encodes the datagram into `buf`, overwriting all 916 bytes.
@@ -306,11 +293,7 @@ impl MsrDatagram {
         put_f32s(buf, off::CMD_JNT_POS, &d.cmd_jnt_pos);
         put_f32s(buf, off::CMD_JNT_POS_FRI_OFFSET, &d.cmd_jnt_pos_fri_offset);
         put_f32s(buf, off::CMD_CART_POS, &d.cmd_cart_pos.0);
-        put_f32s(
-            buf,
-            off::CMD_CART_POS_FRI_OFFSET,
-            &d.cmd_cart_pos_fri_offset.0,
-        );
+        put_f32s(buf, off::CMD_CART_POS_FRI_OFFSET, &d.cmd_cart_pos_fri_offset.0);
         put_f32s(buf, off::MSR_JNT_TRQ, &d.msr_jnt_trq);
         put_f32s(buf, off::EST_EXT_JNT_TRQ, &d.est_ext_jnt_trq);
         put_f32s(buf, off::EST_EXT_TCP_FT, &d.est_ext_tcp_ft.0);
@@ -358,14 +341,8 @@ impl InterfaceState {
     pub fn check_finite(&self) -> Result<(), NonFinite> {
         let s = &self.statistics;
         check_finite_slice("interface.timestamp", &[self.timestamp])?;
-        check_finite_slice(
-            "interface.desired_msr_sample_time",
-            &[self.desired_msr_sample_time],
-        )?;
-        check_finite_slice(
-            "interface.desired_cmd_sample_time",
-            &[self.desired_cmd_sample_time],
-        )?;
+        check_finite_slice("interface.desired_msr_sample_time", &[self.desired_msr_sample_time])?;
+        check_finite_slice("interface.desired_cmd_sample_time", &[self.desired_cmd_sample_time])?;
         check_finite_slice("interface.safety_limits", &[self.safety_limits])?;
         check_finite_slice("interface.statistics.answer_rate", &[s.answer_rate])?;
         check_finite_slice("interface.statistics.latency", &[s.latency])?;
@@ -397,10 +374,7 @@ impl RobotData {
         check_finite_slice("data.cmd_jnt_pos", &self.cmd_jnt_pos)?;
         check_finite_slice("data.cmd_jnt_pos_fri_offset", &self.cmd_jnt_pos_fri_offset)?;
         check_finite_slice("data.cmd_cart_pos", &self.cmd_cart_pos.0)?;
-        check_finite_slice(
-            "data.cmd_cart_pos_fri_offset",
-            &self.cmd_cart_pos_fri_offset.0,
-        )?;
+        check_finite_slice("data.cmd_cart_pos_fri_offset", &self.cmd_cart_pos_fri_offset.0)?;
         check_finite_slice("data.msr_jnt_trq", &self.msr_jnt_trq)?;
         check_finite_slice("data.est_ext_jnt_trq", &self.est_ext_jnt_trq)?;
         check_finite_slice("data.est_ext_tcp_ft", &self.est_ext_tcp_ft.0)?;

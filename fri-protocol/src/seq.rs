@@ -138,14 +138,7 @@ impl SeqTracker {
     pub const fn new() -> Self {
         Self {
             newest: None,
-            stats: SeqStats {
-                received: 0,
-                in_order: 0,
-                gaps: 0,
-                missed: 0,
-                duplicates: 0,
-                old: 0,
-            },
+            stats: SeqStats { received: 0, in_order: 0, gaps: 0, missed: 0, duplicates: 0, old: 0 },
         }
     }
 
@@ -171,9 +164,7 @@ impl SeqTracker {
             SeqEvent::Duplicate
         } else {
             self.stats.old += 1;
-            SeqEvent::Old {
-                behind: d.unsigned_abs(),
-            }
+            SeqEvent::Old { behind: d.unsigned_abs() }
         };
         if d > 0 {
             self.newest = Some(seq);

@@ -207,10 +207,7 @@ mod tests {
         }
         for v in 0..=3 {
             assert_eq!(Quality::from_u16(v).map(Quality::as_u16), Some(v));
-            assert_eq!(
-                ControlStrategy::from_u16(v).map(ControlStrategy::as_u16),
-                Some(v)
-            );
+            assert_eq!(ControlStrategy::from_u16(v).map(ControlStrategy::as_u16), Some(v));
         }
         assert_eq!(FriState::from_u16(3), None);
         assert_eq!(FriState::from_u16(0xFFFF), None); // FRI_STATE_INVALID = -1
@@ -232,18 +229,12 @@ mod tests {
 
     #[test]
     fn krl_strategy_numbers() {
-        assert_eq!(
-            ControlStrategy::from_krl_strategy(10),
-            Some(ControlStrategy::Position)
-        );
+        assert_eq!(ControlStrategy::from_krl_strategy(10), Some(ControlStrategy::Position));
         assert_eq!(
             ControlStrategy::from_krl_strategy(20),
             Some(ControlStrategy::CartesianImpedance)
         );
-        assert_eq!(
-            ControlStrategy::from_krl_strategy(30),
-            Some(ControlStrategy::JointImpedance)
-        );
+        assert_eq!(ControlStrategy::from_krl_strategy(30), Some(ControlStrategy::JointImpedance));
         assert_eq!(ControlStrategy::from_krl_strategy(1), None);
         assert_eq!(ControlStrategy::from_krl_strategy(90), None);
         assert_eq!(ControlStrategy::Other.krl_strategy(), None);
@@ -252,11 +243,7 @@ mod tests {
             ControlStrategy::CartesianImpedance,
             ControlStrategy::JointImpedance,
         ] {
-            assert_eq!(
-                s.krl_strategy()
-                    .and_then(ControlStrategy::from_krl_strategy),
-                Some(s)
-            );
+            assert_eq!(s.krl_strategy().and_then(ControlStrategy::from_krl_strategy), Some(s));
             assert_eq!(s.krl_strategy(), Some(10 * i32::from(s.as_u16())));
         }
     }
@@ -274,10 +261,7 @@ mod tests {
         assert_eq!(CommandFlags::JOINT_POSITION.bits(), 0x0001);
         assert_eq!(CommandFlags::JOINT_IMPEDANCE.bits(), 0x0035);
         assert_eq!(CommandFlags::CARTESIAN_IMPEDANCE.bits(), 0x3500);
-        assert_eq!(
-            (CommandFlags::CARTESIAN_IMPEDANCE | CommandFlags::JNT_POS).bits(),
-            0x3501
-        );
+        assert_eq!((CommandFlags::CARTESIAN_IMPEDANCE | CommandFlags::JNT_POS).bits(), 0x3501);
         let unknown = CommandFlags::from_bits_retain(0x8000_0202 | 0x0035);
         assert_eq!(unknown.bits(), 0x8000_0237);
         assert!(unknown.contains(CommandFlags::JOINT_IMPEDANCE));

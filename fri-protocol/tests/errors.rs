@@ -32,13 +32,7 @@ fn msr_wrong_length() {
     for len in [0usize, 1, 8, 376, 915, 917, 1832] {
         let bytes = vec![0u8; len];
         let err = MsrDatagram::decode(&bytes).unwrap_err();
-        assert_eq!(
-            err,
-            DecodeError::WrongLength {
-                expected: 916,
-                actual: len
-            }
-        );
+        assert_eq!(err, DecodeError::WrongLength { expected: 916, actual: len });
     }
     assert_eq!(
         MsrDatagram::decode(&[]).unwrap_err().to_string(),
@@ -54,23 +48,11 @@ fn msr_wrong_length() {
 #[test]
 fn cmd_wrong_length() {
     let err = CmdDatagram::decode(&valid_msr()).unwrap_err();
-    assert_eq!(
-        err,
-        DecodeError::WrongLength {
-            expected: 376,
-            actual: 916
-        }
-    );
-    assert_eq!(
-        err.to_string(),
-        "wrong datagram length: expected 376 bytes, got 916"
-    );
+    assert_eq!(err, DecodeError::WrongLength { expected: 376, actual: 916 });
+    assert_eq!(err.to_string(), "wrong datagram length: expected 376 bytes, got 916");
     assert_eq!(
         CmdDatagram::decode(&[0u8; 375]).unwrap_err(),
-        DecodeError::WrongLength {
-            expected: 376,
-            actual: 375
-        }
+        DecodeError::WrongLength { expected: 376, actual: 375 }
     );
 }
 
@@ -79,26 +61,14 @@ fn msr_wrong_datagram_id() {
     let mut b = valid_msr();
     set_u16(&mut b, 6, 0x1005);
     let err = MsrDatagram::decode(&b).unwrap_err();
-    assert_eq!(
-        err,
-        DecodeError::WrongDatagramId {
-            expected: 0x2006,
-            actual: 0x1005
-        }
-    );
-    assert_eq!(
-        err.to_string(),
-        "wrong datagram id: expected 0x2006, got 0x1005"
-    );
+    assert_eq!(err, DecodeError::WrongDatagramId { expected: 0x2006, actual: 0x1005 });
+    assert_eq!(err.to_string(), "wrong datagram id: expected 0x2006, got 0x1005");
     // Byte-swapped id (a big-endian sender).
     let mut b = valid_msr();
     b[6..8].copy_from_slice(&[0x20, 0x06]);
     assert_eq!(
         MsrDatagram::decode(&b).unwrap_err(),
-        DecodeError::WrongDatagramId {
-            expected: 0x2006,
-            actual: 0x0620
-        }
+        DecodeError::WrongDatagramId { expected: 0x2006, actual: 0x0620 }
     );
 }
 
@@ -107,17 +77,8 @@ fn cmd_wrong_datagram_id() {
     let mut b = valid_cmd();
     set_u16(&mut b, 6, 0x0007);
     let err = CmdDatagram::decode(&b).unwrap_err();
-    assert_eq!(
-        err,
-        DecodeError::WrongDatagramId {
-            expected: 0x1005,
-            actual: 0x0007
-        }
-    );
-    assert_eq!(
-        err.to_string(),
-        "wrong datagram id: expected 0x1005, got 0x0007"
-    );
+    assert_eq!(err, DecodeError::WrongDatagramId { expected: 0x1005, actual: 0x0007 });
+    assert_eq!(err.to_string(), "wrong datagram id: expected 0x1005, got 0x0007");
 }
 
 #[test]
@@ -125,17 +86,8 @@ fn msr_packet_size_mismatch() {
     let mut b = valid_msr();
     set_u16(&mut b, 4, 917);
     let err = MsrDatagram::decode(&b).unwrap_err();
-    assert_eq!(
-        err,
-        DecodeError::PacketSizeMismatch {
-            expected: 916,
-            actual: 917
-        }
-    );
-    assert_eq!(
-        err.to_string(),
-        "header packetSize mismatch: expected 916, got 917"
-    );
+    assert_eq!(err, DecodeError::PacketSizeMismatch { expected: 916, actual: 917 });
+    assert_eq!(err.to_string(), "header packetSize mismatch: expected 916, got 917");
 }
 
 #[test]
@@ -143,17 +95,8 @@ fn cmd_packet_size_mismatch() {
     let mut b = valid_cmd();
     set_u16(&mut b, 4, 0);
     let err = CmdDatagram::decode(&b).unwrap_err();
-    assert_eq!(
-        err,
-        DecodeError::PacketSizeMismatch {
-            expected: 376,
-            actual: 0
-        }
-    );
-    assert_eq!(
-        err.to_string(),
-        "header packetSize mismatch: expected 376, got 0"
-    );
+    assert_eq!(err, DecodeError::PacketSizeMismatch { expected: 376, actual: 0 });
+    assert_eq!(err.to_string(), "header packetSize mismatch: expected 376, got 0");
 }
 
 #[test]
@@ -163,10 +106,7 @@ fn id_is_checked_before_packet_size() {
     set_u16(&mut b, 6, 2);
     assert_eq!(
         MsrDatagram::decode(&b).unwrap_err(),
-        DecodeError::WrongDatagramId {
-            expected: 0x2006,
-            actual: 2
-        }
+        DecodeError::WrongDatagramId { expected: 0x2006, actual: 2 }
     );
 }
 
@@ -177,10 +117,7 @@ fn invalid_interface_state() {
         set_u16(&mut b, 144, v);
         assert_eq!(
             MsrDatagram::decode(&b).unwrap_err(),
-            DecodeError::InvalidEnum {
-                field: "interface.state",
-                value: v
-            }
+            DecodeError::InvalidEnum { field: "interface.state", value: v }
         );
     }
     let mut b = valid_msr();
@@ -196,17 +133,8 @@ fn invalid_quality() {
     let mut b = valid_msr();
     set_u16(&mut b, 146, 4);
     let err = MsrDatagram::decode(&b).unwrap_err();
-    assert_eq!(
-        err,
-        DecodeError::InvalidEnum {
-            field: "interface.quality",
-            value: 4
-        }
-    );
-    assert_eq!(
-        err.to_string(),
-        "invalid value 4 in field interface.quality"
-    );
+    assert_eq!(err, DecodeError::InvalidEnum { field: "interface.quality", value: 4 });
+    assert_eq!(err.to_string(), "invalid value 4 in field interface.quality");
 }
 
 #[test]
@@ -214,13 +142,7 @@ fn invalid_control_strategy() {
     let mut b = valid_msr();
     set_u16(&mut b, 182, 30); // a KRL strategy number instead of FRI_CTRL
     let err = MsrDatagram::decode(&b).unwrap_err();
-    assert_eq!(
-        err,
-        DecodeError::InvalidEnum {
-            field: "robot.control",
-            value: 30
-        }
-    );
+    assert_eq!(err, DecodeError::InvalidEnum { field: "robot.control", value: 30 });
     assert_eq!(err.to_string(), "invalid value 30 in field robot.control");
 }
 
@@ -232,26 +154,17 @@ fn enums_are_checked_in_wire_order() {
     set_u16(&mut b, 182, 9);
     assert_eq!(
         MsrDatagram::decode(&b).unwrap_err(),
-        DecodeError::InvalidEnum {
-            field: "interface.state",
-            value: 9
-        }
+        DecodeError::InvalidEnum { field: "interface.state", value: 9 }
     );
     set_u16(&mut b, 144, 1);
     assert_eq!(
         MsrDatagram::decode(&b).unwrap_err(),
-        DecodeError::InvalidEnum {
-            field: "interface.quality",
-            value: 9
-        }
+        DecodeError::InvalidEnum { field: "interface.quality", value: 9 }
     );
     set_u16(&mut b, 146, 1);
     assert_eq!(
         MsrDatagram::decode(&b).unwrap_err(),
-        DecodeError::InvalidEnum {
-            field: "robot.control",
-            value: 9
-        }
+        DecodeError::InvalidEnum { field: "robot.control", value: 9 }
     );
     set_u16(&mut b, 182, 1);
     assert!(MsrDatagram::decode(&b).is_ok());
@@ -263,19 +176,13 @@ fn decode_array_skips_only_the_length_check() {
     set_u16(&mut b, 6, 0);
     assert_eq!(
         MsrDatagram::decode_array(&b).unwrap_err(),
-        DecodeError::WrongDatagramId {
-            expected: 0x2006,
-            actual: 0
-        }
+        DecodeError::WrongDatagramId { expected: 0x2006, actual: 0 }
     );
     let mut c = valid_cmd();
     set_u16(&mut c, 4, 916);
     assert_eq!(
         CmdDatagram::decode_array(&c).unwrap_err(),
-        DecodeError::PacketSizeMismatch {
-            expected: 376,
-            actual: 916
-        }
+        DecodeError::PacketSizeMismatch { expected: 376, actual: 916 }
     );
 }
 
@@ -344,14 +251,7 @@ fn cmd_check_finite_names_every_float_field() {
             let mut b = valid_cmd();
             set_f32(&mut b, off + 4 * index, f32::NEG_INFINITY);
             let c = CmdDatagram::decode(&b).unwrap();
-            assert_eq!(
-                c.check_finite(),
-                Err(NonFinite {
-                    field,
-                    index,
-                    value: f32::NEG_INFINITY
-                })
-            );
+            assert_eq!(c.check_finite(), Err(NonFinite { field, index, value: f32::NEG_INFINITY }));
         }
     }
 }
@@ -365,21 +265,11 @@ fn check_finite_reports_the_first_bad_value_in_wire_order() {
     let err = m.check_finite().unwrap_err();
     assert_eq!((err.field, err.index), ("data.msr_jnt_pos", 3));
     assert!(err.value.is_nan());
-    assert_eq!(
-        err.to_string(),
-        "non-finite value NaN in data.msr_jnt_pos[3]"
-    );
+    assert_eq!(err.to_string(), "non-finite value NaN in data.msr_jnt_pos[3]");
 
     m.data.msr_jnt_pos = [0.0; 7];
     let err = m.check_finite().unwrap_err();
-    assert_eq!(
-        err,
-        NonFinite {
-            field: "data.gravity",
-            index: 6,
-            value: f32::INFINITY
-        }
-    );
+    assert_eq!(err, NonFinite { field: "data.gravity", index: 6, value: f32::INFINITY });
     assert_eq!(err.to_string(), "non-finite value inf in data.gravity[6]");
 
     let mut c = CmdDatagram::default();
@@ -397,20 +287,13 @@ fn sub_block_checks_agree_with_the_datagram_check() {
     let mut m = MsrDatagram::default();
     assert_eq!(m.interface.check_finite(), Ok(()));
     m.interface.statistics.jitter = f32::INFINITY;
-    assert_eq!(
-        m.interface.check_finite().unwrap_err().field,
-        "interface.statistics.jitter"
-    );
+    assert_eq!(m.interface.check_finite().unwrap_err().field, "interface.statistics.jitter");
     assert_eq!(m.check_finite(), m.interface.check_finite());
     m.robot.temperature[1] = f32::NAN;
     assert_eq!(m.robot.check_finite().unwrap_err().index, 1);
     m.data.mass_matrix.0[48] = f32::INFINITY;
     assert_eq!(
         m.data.check_finite(),
-        Err(NonFinite {
-            field: "data.mass_matrix",
-            index: 48,
-            value: f32::INFINITY
-        })
+        Err(NonFinite { field: "data.mass_matrix", index: 48, value: f32::INFINITY })
     );
 }

@@ -34,11 +34,7 @@ fn rz_90_lands_in_the_documented_slots() {
     let iso = f.to_isometry();
     let q = iso * Point3::new(1.0, 0.0, 0.0);
     assert!((q - Point3::new(1.0, 3.0, 3.0)).norm() < 1e-12, "{q}");
-    assert!(close(
-        iso.rotation.angle(),
-        std::f64::consts::FRAC_PI_2,
-        1e-12
-    ));
+    assert!(close(iso.rotation.angle(), std::f64::consts::FRAC_PI_2, 1e-12));
     assert!(close(iso.rotation.axis().unwrap().z, 1.0, 1e-12));
 
     let from_iso = Frame::from_isometry(&Isometry3::from_parts(
@@ -54,21 +50,15 @@ fn rz_90_lands_in_the_documented_slots() {
 fn identity_frame() {
     let iso = Frame::IDENTITY.to_isometry();
     assert_eq!(iso, Isometry3::identity());
-    assert_eq!(
-        Frame::from_isometry(&Isometry3::identity()),
-        Frame::IDENTITY
-    );
+    assert_eq!(Frame::from_isometry(&Isometry3::identity()), Frame::IDENTITY);
     assert_eq!(Frame::default().0, [0.0; 12]);
 }
 
 #[test]
 fn frame_round_trips_through_isometry() {
-    for (roll, pitch, yaw) in [
-        (0.3, -1.1, 2.0),
-        (3.1, 0.2, -0.4),
-        (0.0, 1.5, 0.0),
-        (-2.9, -0.7, 3.0),
-    ] {
+    for (roll, pitch, yaw) in
+        [(0.3, -1.1, 2.0), (3.1, 0.2, -0.4), (0.0, 1.5, 0.0), (-2.9, -0.7, 3.0)]
+    {
         let rot = Rotation3::from_euler_angles(roll, pitch, yaw);
         let iso = Isometry3::from_parts(
             Translation3::new(0.5, -0.25, 1.125),
@@ -103,10 +93,7 @@ fn cart_vector_orders() {
     assert_eq!(w.0, [1.0, 2.0, 3.0, 6.0, 5.0, 4.0]);
     assert_eq!(w.linear(), force);
     assert_eq!(w.angular(), torque);
-    assert_eq!(
-        w.to_conventional(),
-        Vector6::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
-    );
+    assert_eq!(w.to_conventional(), Vector6::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0));
     assert_eq!(CartVector::from_conventional(&w.to_conventional()), w);
     assert_eq!(
         CartVector::from_conventional(&Vector6::new(10.0, 20.0, 30.0, 40.0, 50.0, 60.0)).0,

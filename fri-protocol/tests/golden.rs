@@ -20,10 +20,7 @@ struct Golden<const N: usize> {
 
 impl<const N: usize> Golden<N> {
     fn new() -> Self {
-        Self {
-            buf: [0; N],
-            written: [false; N],
-        }
+        Self { buf: [0; N], written: [false; N] }
     }
 
     fn bytes(&mut self, off: usize, bytes: &[u8]) {
@@ -217,10 +214,7 @@ fn golden_msr_decodes_field_by_field() {
     let p = d.msr_cart_pos.translation();
     assert_eq!((p.x, p.y, p.z), (244.75, 245.75, 246.75));
     let r = d.msr_cart_pos.rotation();
-    assert_eq!(
-        (r[(0, 0)], r[(0, 2)], r[(1, 0)], r[(2, 2)]),
-        (244.0, 244.5, 245.0, 246.5)
-    );
+    assert_eq!((r[(0, 0)], r[(0, 2)], r[(1, 0)], r[(2, 2)]), (244.0, 244.5, 245.0, 246.5));
     let torque = d.est_ext_tcp_ft.angular(); // Tx Ty Tz from wire slots 5, 4, 3
     assert_eq!((torque.x, torque.y, torque.z), (501.25, 501.0, 500.75));
     let force = d.est_ext_tcp_ft.linear();

@@ -50,10 +50,7 @@ fn codec_and_sequence_helpers_do_not_allocate() {
     let seen = count_allocations(|| {
         black_box(Box::new(1u64));
     });
-    assert_eq!(
-        seen, 2,
-        "the counting allocator must see a Box made and dropped"
-    );
+    assert_eq!(seen, 2, "the counting allocator must see a Box made and dropped");
 
     // Everything prepared outside the counted section.
     let mut msr = MsrDatagram::default();
@@ -67,10 +64,7 @@ fn codec_and_sequence_helpers_do_not_allocate() {
     let mut cmd_buf = [0u8; CMD_SIZE];
     let mut bad = [0u8; MSR_SIZE];
     bad[4..8].copy_from_slice(&[0x94, 0x03, 0x05, 0x10]);
-    let mut text = StackText {
-        buf: [0; 256],
-        len: 0,
-    };
+    let mut text = StackText { buf: [0; 256], len: 0 };
     let mut last_cmd_seq = 0u16;
 
     let allocations = count_allocations(|| {
@@ -105,13 +99,7 @@ fn codec_and_sequence_helpers_do_not_allocate() {
 
             // Error paths, including formatting into a fixed buffer.
             let err = MsrDatagram::decode(black_box(&bad)).unwrap_err();
-            assert_eq!(
-                err,
-                DecodeError::WrongDatagramId {
-                    expected: 0x2006,
-                    actual: 0x1005
-                }
-            );
+            assert_eq!(err, DecodeError::WrongDatagramId { expected: 0x2006, actual: 0x1005 });
             let short = CmdDatagram::decode(black_box(&cmd_buf[..100])).unwrap_err();
             let mut nan = cmd;
             nan.command.jnt_pos[2] = f32::NAN;

@@ -18,13 +18,8 @@ fn f32s<const N: usize>() -> impl Strategy<Value = [f32; N]> {
 }
 
 fn krl() -> impl Strategy<Value = KrlData> {
-    (f32s::<16>(), any::<[i32; 16]>(), any::<u16>()).prop_map(|(real_data, int_data, bool_data)| {
-        KrlData {
-            real_data,
-            int_data,
-            bool_data,
-        }
-    })
+    (f32s::<16>(), any::<[i32; 16]>(), any::<u16>())
+        .prop_map(|(real_data, int_data, bool_data)| KrlData { real_data, int_data, bool_data })
 }
 
 fn fri_state() -> impl Strategy<Value = FriState> {
@@ -40,31 +35,23 @@ fn control() -> impl Strategy<Value = ControlStrategy> {
 }
 
 fn interface() -> impl Strategy<Value = InterfaceState> {
-    (
-        any_f32(),
-        fri_state(),
-        quality(),
-        f32s::<3>(),
-        f32s::<4>(),
-        any::<u32>(),
-    )
-        .prop_map(
-            |(timestamp, state, quality, t, s, miss_counter)| InterfaceState {
-                timestamp,
-                state,
-                quality,
-                desired_msr_sample_time: t[0],
-                desired_cmd_sample_time: t[1],
-                safety_limits: t[2],
-                statistics: InterfaceStatistics {
-                    answer_rate: s[0],
-                    latency: s[1],
-                    jitter: s[2],
-                    miss_rate: s[3],
-                    miss_counter,
-                },
+    (any_f32(), fri_state(), quality(), f32s::<3>(), f32s::<4>(), any::<u32>()).prop_map(
+        |(timestamp, state, quality, t, s, miss_counter)| InterfaceState {
+            timestamp,
+            state,
+            quality,
+            desired_msr_sample_time: t[0],
+            desired_cmd_sample_time: t[1],
+            safety_limits: t[2],
+            statistics: InterfaceStatistics {
+                answer_rate: s[0],
+                latency: s[1],
+                jitter: s[2],
+                miss_rate: s[3],
+                miss_counter,
             },
-        )
+        },
+    )
 }
 
 fn robot() -> impl Strategy<Value = RobotState> {

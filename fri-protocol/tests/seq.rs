@@ -48,12 +48,7 @@ fn reply_header_reflects_the_measurement() {
     let mut sim = SendCounter::new(9);
     assert_eq!(
         sim.msr_header(4),
-        Header {
-            send_seq_count: 9,
-            refl_seq_count: 4,
-            packet_size: 916,
-            datagram_id: 0x2006,
-        }
+        Header { send_seq_count: 9, refl_seq_count: 4, packet_size: 916, datagram_id: 0x2006 }
     );
 }
 
@@ -66,14 +61,7 @@ fn tracker_in_order_across_the_wrap() {
     assert_eq!(t.observe(0), SeqEvent::InOrder);
     assert_eq!(t.observe(1), SeqEvent::InOrder);
     assert_eq!(t.newest(), Some(1));
-    assert_eq!(
-        t.stats(),
-        SeqStats {
-            received: 4,
-            in_order: 3,
-            ..SeqStats::default()
-        }
-    );
+    assert_eq!(t.stats(), SeqStats { received: 4, in_order: 3, ..SeqStats::default() });
 }
 
 #[test]
@@ -92,14 +80,7 @@ fn tracker_gaps_duplicates_and_old_packets() {
     assert_eq!(t.observe(6), SeqEvent::InOrder);
     assert_eq!(
         t.stats(),
-        SeqStats {
-            received: 8,
-            in_order: 2,
-            gaps: 2,
-            missed: 5,
-            duplicates: 1,
-            old: 2,
-        }
+        SeqStats { received: 8, in_order: 2, gaps: 2, missed: 5, duplicates: 1, old: 2 }
     );
 }
 
@@ -142,10 +123,7 @@ fn exchange_through_the_codec() {
     let mut last_cmd_seq = 0;
     let mut gaps = 0;
     for cycle in 0..70_000u32 {
-        let msr = MsrDatagram {
-            header: krc.msr_header(last_cmd_seq),
-            ..MsrDatagram::default()
-        };
+        let msr = MsrDatagram { header: krc.msr_header(last_cmd_seq), ..MsrDatagram::default() };
         if cycle == 35_000 {
             continue; // lost on the wire
         }
@@ -158,10 +136,8 @@ fn exchange_through_the_codec() {
             }
             other => panic!("unexpected {other:?} at cycle {cycle}"),
         }
-        let cmd = CmdDatagram {
-            header: remote.reply_header(&received.header),
-            ..CmdDatagram::default()
-        };
+        let cmd =
+            CmdDatagram { header: remote.reply_header(&received.header), ..CmdDatagram::default() };
         let answer = CmdDatagram::decode(&cmd.to_bytes()).unwrap();
         assert_eq!(answer.header.refl_seq_count, msr.header.send_seq_count);
         assert!(krc_view.observe(answer.header.send_seq_count).is_new());

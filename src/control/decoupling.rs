@@ -134,9 +134,7 @@ impl<const N: usize> Decoupling<N> {
         // M is positive definite for any physical model; a deliberately wrong one may not be.
         let m_inv = match mass_matrix.cholesky() {
             Some(c) => c.inverse(),
-            None => mass_matrix
-                .try_inverse()
-                .unwrap_or_else(|| SMatrix::repeat(f64::NAN)),
+            None => mass_matrix.try_inverse().unwrap_or_else(|| SMatrix::repeat(f64::NAN)),
         };
         self.mass_matrix_inverse = m_inv;
         let w = a * m_inv;

@@ -120,10 +120,9 @@ impl DesiredConfig {
                     desired.x.rows_mut(o, m).copy_from_slice(x);
                 }
             }
-            for (name, values, target) in [
-                ("dx", &given.dx, &mut desired.dx),
-                ("ddx", &given.ddx, &mut desired.ddx),
-            ] {
+            for (name, values, target) in
+                [("dx", &given.dx, &mut desired.dx), ("ddx", &given.ddx, &mut desired.ddx)]
+            {
                 if let Some(v) = values {
                     check(name, v, m, "")?;
                     target.rows_mut(o, m).copy_from_slice(v);

@@ -98,11 +98,9 @@ impl HierarchyConfig {
             reason: format!("cannot read: {e}"),
         })?;
         let mut config = Self::from_toml_str(&text).map_err(|e| match e {
-            ControlError::Config { key, reason, .. } => ControlError::Config {
-                key,
-                value: path.display().to_string(),
-                reason,
-            },
+            ControlError::Config { key, reason, .. } => {
+                ControlError::Config { key, value: path.display().to_string(), reason }
+            }
             other => other,
         })?;
         if let Some(model) = config.model.as_ref().filter(|m| m.is_relative()) {
@@ -128,11 +126,7 @@ impl HierarchyConfig {
                 }
                 None => message.to_owned(),
             };
-            ControlError::Config {
-                key: "hierarchy".into(),
-                value: "<toml>".into(),
-                reason,
-            }
+            ControlError::Config { key: "hierarchy".into(), value: "<toml>".into(), reason }
         })
     }
 }
@@ -254,11 +248,7 @@ fn gain_matrix(key: &str, gain: &GainConfig, dim: usize) -> Result<DMatrix<f64>,
 }
 
 fn bad(key: String, value: impl std::fmt::Debug, reason: &str) -> ControlError {
-    ControlError::Config {
-        key,
-        value: format!("{value:?}"),
-        reason: reason.into(),
-    }
+    ControlError::Config { key, value: format!("{value:?}"), reason: reason.into() }
 }
 
 impl<const N: usize> Hierarchy<N> {
@@ -306,9 +296,7 @@ impl<const N: usize> Hierarchy<N> {
                     .frame
                     .as_ref()
                     .ok_or_else(|| missing("frame", format!("{} tasks need a frame", lc.task)))?;
-                model
-                    .frame_id(name)
-                    .map_err(|e| bad(key("frame"), name, &e.to_string()))
+                model.frame_id(name).map_err(|e| bad(key("frame"), name, &e.to_string()))
             };
             let task = match lc.task.as_str() {
                 "translation" => {
@@ -336,10 +324,7 @@ impl<const N: usize> Hierarchy<N> {
                     if axes.is_empty() {
                         return Err(bad(key("axes"), &axes_text, "name at least one axis"));
                     }
-                    Task::Translation {
-                        frame: frame_of()?,
-                        axes,
-                    }
+                    Task::Translation { frame: frame_of()?, axes }
                 }
                 "orientation" | "planar-orientation" => {
                     only(given_joints.as_deref(), "joints")?;
@@ -460,10 +445,7 @@ impl<const N: usize> Hierarchy<N> {
                     for r in 0..m {
                         ratio[r] = xi[(r, r)];
                     }
-                    Damping::Ratio {
-                        sqrt_stiffness,
-                        ratio,
-                    }
+                    Damping::Ratio { sqrt_stiffness, ratio }
                 }
                 (Some(d), Some(ratio)) => {
                     return Err(ControlError::Config {
@@ -483,10 +465,7 @@ impl<const N: usize> Hierarchy<N> {
                 level_of[r] = i;
             }
             levels.push(Level {
-                name: lc
-                    .name
-                    .clone()
-                    .unwrap_or_else(|| format!("level {}", i + 1)),
+                name: lc.name.clone().unwrap_or_else(|| format!("level {}", i + 1)),
                 task,
                 offset,
                 damping: damping_design,
@@ -500,13 +479,7 @@ impl<const N: usize> Hierarchy<N> {
                 dims: dims.join(" + "),
             });
         }
-        Ok(Self {
-            levels,
-            level_of,
-            stiffness,
-            damping,
-            frame,
-        })
+        Ok(Self { levels, level_of, stiffness, damping, frame })
     }
 
     /// The levels, highest priority first.

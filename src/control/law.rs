@@ -45,10 +45,7 @@ pub enum Law {
 
 impl Default for Law {
     fn default() -> Self {
-        Law::Hierarchical {
-            gamma: true,
-            compensate_external: false,
-        }
+        Law::Hierarchical { gamma: true, compensate_external: false }
     }
 }
 
@@ -240,14 +237,7 @@ impl<const N: usize> Controller<N> {
         let frame = &self.sweep.frames[0];
         let (mut a, mut a_dot) = (SMatrix::zeros(), SMatrix::zeros());
         for (i, level) in self.hierarchy.levels().iter().enumerate() {
-            level.task.rows(
-                level.offset,
-                q,
-                Some(frame),
-                &mut a,
-                &mut a_dot,
-                &mut desired.x,
-            );
+            level.task.rows(level.offset, q, Some(frame), &mut a, &mut a_dot, &mut desired.x);
             desired.orientation[i] = UnitQuaternion::from_rotation_matrix(&frame.pose.rotation);
         }
         desired
@@ -283,14 +273,7 @@ impl<const N: usize> Controller<N> {
         let out = &mut self.output;
         let dec = &mut self.decoupling;
         for level in self.hierarchy.levels() {
-            level.task.rows(
-                level.offset,
-                q,
-                Some(frame),
-                &mut dec.a,
-                &mut dec.a_dot,
-                &mut out.x,
-            );
+            level.task.rows(level.offset, q, Some(frame), &mut dec.a, &mut dec.a_dot, &mut out.x);
         }
         for (i, level) in self.hierarchy.levels().iter().enumerate() {
             level.task.error(
@@ -304,35 +287,23 @@ impl<const N: usize> Controller<N> {
         }
         out.dx = dec.a * dq;
         out.velocity_error = out.dx - desired.dx;
-        out.well_conditioned = dec.update(
-            &self.hierarchy,
-            &ws.mass_matrix,
-            &ws.coriolis,
-            self.min_pivot,
-        );
+        out.well_conditioned =
+            dec.update(&self.hierarchy, &ws.mass_matrix, &ws.coriolis, self.min_pivot);
 
         // Damping: constant blocks, plus the factorisation design on damping-ratio levels.
         let feedback_linearisation = matches!(self.law, Law::FeedbackLinearisation { .. });
         out.damping = *self.hierarchy.constant_damping();
         for level in self.hierarchy.levels() {
-            if let Damping::Ratio {
-                sqrt_stiffness,
-                ratio,
-            } = &level.damping
-            {
+            if let Damping::Ratio { sqrt_stiffness, ratio } = &level.damping {
                 let (o, m) = (level.offset, level.dim());
                 let mut lambda = Matrix3::identity();
                 if !feedback_linearisation {
-                    lambda
-                        .view_mut((0, 0), (m, m))
-                        .copy_from(&dec.lambda.view((o, o), (m, m)));
+                    lambda.view_mut((0, 0), (m, m)).copy_from(&dec.lambda.view((o, o), (m, m)));
                 }
                 let sqrt_lambda = sqrt_spd(&lambda);
                 let xi = Matrix3::from_diagonal(ratio);
                 let d = sqrt_lambda * xi * sqrt_stiffness + sqrt_stiffness * xi * sqrt_lambda;
-                out.damping
-                    .view_mut((o, o), (m, m))
-                    .copy_from(&d.view((0, 0), (m, m)));
+                out.damping.view_mut((o, o), (m, m)).copy_from(&d.view((0, 0), (m, m)));
             }
         }
 
@@ -340,10 +311,7 @@ impl<const N: usize> Controller<N> {
         let impedance = -(out.damping * out.velocity_error) - k * out.error;
         let external = tau_ext.copied().unwrap_or_else(SVector::zeros);
         match self.law {
-            Law::Hierarchical {
-                gamma,
-                compensate_external,
-            } => {
+            Law::Hierarchical { gamma, compensate_external } => {
                 let v = dec.b * out.dx;
                 let mut mu_diagonal = dec.mu;
                 self.hierarchy.keep_block_diagonal(&mut mu_diagonal);
@@ -363,9 +331,7 @@ impl<const N: usize> Controller<N> {
                 }
                 out.tau = ws.gravity + out.tau_mu + dec.jbar.transpose() * out.force;
             }
-            Law::FeedbackLinearisation {
-                external_feedback: rho,
-            } => {
+            Law::FeedbackLinearisation { external_feedback: rho } => {
                 let a_inv = dec.jbar_inverse * dec.b;
                 let f_ext = a_inv.transpose() * external;
                 out.force = desired.ddx + impedance + f_ext * rho;

@@ -10,9 +10,7 @@ fn rows<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<Vec<f64>>
 }
 
 fn block<const N: usize>(m: &SMatrix<f64, N, N>, o: usize, k: usize) -> Vec<Vec<f64>> {
-    (o..o + k)
-        .map(|i| (o..o + k).map(|j| m[(i, j)]).collect())
-        .collect()
+    (o..o + k).map(|i| (o..o + k).map(|j| m[(i, j)]).collect()).collect()
 }
 
 fn part<const N: usize>(v: &SVector<f64, N>, o: usize, k: usize) -> Vec<f64> {
@@ -102,10 +100,7 @@ impl ControlEvaluation {
         let d = controller.decoupling;
         let gravity = controller.sweep().gravity;
         let law = match controller.law() {
-            Law::Hierarchical {
-                gamma,
-                compensate_external,
-            } => format!(
+            Law::Hierarchical { gamma, compensate_external } => format!(
                 "hierarchical ({}, case {})",
                 if gamma { "with γ" } else { "without γ" },
                 if compensate_external { 2 } else { 1 }

@@ -68,12 +68,7 @@ impl<const N: usize> VelocityEstimator<N> {
                 reason: "must be a finite frequency > 0 Hz (or none, for no filter)".to_owned(),
             });
         }
-        Ok(Self {
-            cutoff_hz,
-            last_q: None,
-            estimate: SVector::zeros(),
-            primed: false,
-        })
+        Ok(Self { cutoff_hz, last_q: None, estimate: SVector::zeros(), primed: false })
     }
 
     /// The low-pass cutoff \[Hz\], `None` without a filter.

@@ -107,13 +107,11 @@ impl ModelConfig {
         struct File {
             model: ModelConfig,
         }
-        toml::from_str::<File>(text)
-            .map(|f| f.model)
-            .map_err(|e| ModelError::BadSetting {
-                key: "model".to_owned(),
-                value: "<toml>".to_owned(),
-                reason: e.message().to_owned(),
-            })
+        toml::from_str::<File>(text).map(|f| f.model).map_err(|e| ModelError::BadSetting {
+            key: "model".to_owned(),
+            value: "<toml>".to_owned(),
+            reason: e.message().to_owned(),
+        })
     }
 
     /// Loads the URDF and applies gravity, armature and payload.
@@ -145,16 +143,14 @@ impl ModelConfig {
         let armature: [f64; N] = match &self.armature {
             Armature::Uniform(a) => [*a; N],
             Armature::PerJoint(v) => {
-                v.as_slice()
-                    .try_into()
-                    .map_err(|_| ModelError::BadSetting {
-                        key: "model.armature".to_owned(),
-                        value: format!("{v:?}"),
-                        reason: format!(
-                            "needs one value or {N} values (one per joint), got {}",
-                            v.len()
-                        ),
-                    })?
+                v.as_slice().try_into().map_err(|_| ModelError::BadSetting {
+                    key: "model.armature".to_owned(),
+                    value: format!("{v:?}"),
+                    reason: format!(
+                        "needs one value or {N} values (one per joint), got {}",
+                        v.len()
+                    ),
+                })?
             }
         };
         updated.set_armature(armature)?;

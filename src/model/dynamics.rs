@@ -38,10 +38,7 @@ impl<const N: usize> Model<N> {
     #[inline(always)]
     fn gravity_acceleration<T: Real>(&self) -> Motion<T> {
         let g: Vector3<T> = self.gravity.map(real);
-        Motion {
-            angular: Vector3::zeros(),
-            linear: -g,
-        }
+        Motion { angular: Vector3::zeros(), linear: -g }
     }
 
     /// The composite-body backward pass over a forward pass `kin`.
@@ -54,11 +51,7 @@ impl<const N: usize> Model<N> {
         kin: &Kinematics<T, N>,
         out: CompositeOutputs<'_, T, N>,
     ) {
-        let CompositeOutputs {
-            mut mass_matrix,
-            mut coriolis,
-            mut gravity,
-        } = out;
+        let CompositeOutputs { mut mass_matrix, mut coriolis, mut gravity } = out;
         // The base acceleration that stands in for gravity is (0, −g): only its linear part is
         // non-zero, so I (0, −g) = (h × (−g), −m g).
         let minus_g = self.gravity_acceleration::<T>().linear;
@@ -118,11 +111,7 @@ impl<const N: usize> Model<N> {
         let mut m = SMatrix::zeros();
         self.composite_pass(
             &kin,
-            CompositeOutputs {
-                mass_matrix: Some(&mut m),
-                coriolis: None,
-                gravity: None,
-            },
+            CompositeOutputs { mass_matrix: Some(&mut m), coriolis: None, gravity: None },
         );
         m
     }
@@ -136,11 +125,7 @@ impl<const N: usize> Model<N> {
         let mut g = SVector::zeros();
         self.composite_pass(
             &kin,
-            CompositeOutputs {
-                mass_matrix: None,
-                coriolis: None,
-                gravity: Some(&mut g),
-            },
+            CompositeOutputs { mass_matrix: None, coriolis: None, gravity: Some(&mut g) },
         );
         g
     }
@@ -158,11 +143,7 @@ impl<const N: usize> Model<N> {
         let mut c = SMatrix::zeros();
         self.composite_pass(
             &kin,
-            CompositeOutputs {
-                mass_matrix: None,
-                coriolis: Some(&mut c),
-                gravity: None,
-            },
+            CompositeOutputs { mass_matrix: None, coriolis: Some(&mut c), gravity: None },
         );
         c
     }
@@ -182,14 +163,11 @@ impl<const N: usize> Model<N> {
         let mut acceleration = self.gravity_acceleration::<T>();
         let mut body_force = [Force::<T>::zero(); N];
         for k in 0..N {
-            acceleration = acceleration
-                .add_scaled(&kin.axis[k], ddq[k])
-                .add_scaled(&kin.axis_dot[k], dq[k]);
+            acceleration =
+                acceleration.add_scaled(&kin.axis[k], ddq[k]).add_scaled(&kin.axis_dot[k], dq[k]);
             let inertia = self.world_inertia(k, &kin.body_pose[k]);
             let v = &kin.velocity[k];
-            body_force[k] = inertia
-                .apply(&acceleration)
-                .add(&v.cross_force(&inertia.apply(v)));
+            body_force[k] = inertia.apply(&acceleration).add(&v.cross_force(&inertia.apply(v)));
         }
         let mut tau = SVector::zeros();
         let mut subtree = Force::<T>::zero();
@@ -221,14 +199,7 @@ impl<const N: usize> Model<N> {
     ) -> Option<SVector<T, N>> {
         type Vector6<T> = nalgebra::Vector6<T>;
         let six = |m: &Motion<T>| {
-            Vector6::new(
-                m.angular.x,
-                m.angular.y,
-                m.angular.z,
-                m.linear.x,
-                m.linear.y,
-                m.linear.z,
-            )
+            Vector6::new(m.angular.x, m.angular.y, m.angular.z, m.linear.x, m.linear.y, m.linear.z)
         };
         let kin = self.kinematics(q, dq);
         let mut inertia = [nalgebra::Matrix6::<T>::zeros(); N];
@@ -237,16 +208,14 @@ impl<const N: usize> Model<N> {
             let body = self.world_inertia(k, &kin.body_pose[k]);
             let v = &kin.velocity[k];
             let p = v.cross_force(&body.apply(v));
-            bias[k] = Vector6::new(
-                p.moment.x, p.moment.y, p.moment.z, p.force.x, p.force.y, p.force.z,
-            );
+            bias[k] =
+                Vector6::new(p.moment.x, p.moment.y, p.moment.z, p.force.x, p.force.y, p.force.z);
             let h = body.first_moment.cross_matrix();
             let ia = &mut inertia[k];
             ia.fixed_view_mut::<3, 3>(0, 0).copy_from(&body.rotational);
             ia.fixed_view_mut::<3, 3>(0, 3).copy_from(&h);
             ia.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-h));
-            ia.fixed_view_mut::<3, 3>(3, 3)
-                .copy_from(&(nalgebra::Matrix3::identity() * body.mass));
+            ia.fixed_view_mut::<3, 3>(3, 3).copy_from(&(nalgebra::Matrix3::identity() * body.mass));
         }
         let mut u_axis = [Vector6::<T>::zeros(); N];
         let mut d = [T::zero(); N];

@@ -119,9 +119,7 @@ impl<T: Real, const N: usize> Kinematics<T, N> {
             jacobian.fixed_view_mut::<3, 1>(0, j).copy_from(&lin);
             jacobian.fixed_view_mut::<3, 1>(3, j).copy_from(&s.angular);
             jacobian_dot.fixed_view_mut::<3, 1>(0, j).copy_from(&dlin);
-            jacobian_dot
-                .fixed_view_mut::<3, 1>(3, j)
-                .copy_from(&ds.angular);
+            jacobian_dot.fixed_view_mut::<3, 1>(3, j).copy_from(&ds.angular);
         }
         pose
     }
@@ -151,26 +149,14 @@ impl<const N: usize> Model<N> {
                         joint_frame.translation,
                         turned(&joint_frame.rotation, &joint.axis, q[k]),
                     );
-                    (
-                        pose,
-                        Motion {
-                            angular: z,
-                            linear: point.cross(&z),
-                        },
-                    )
+                    (pose, Motion { angular: z, linear: point.cross(&z) })
                 }
                 JointKind::Prismatic => {
                     let pose = IsometryMatrix3::from_parts(
                         Translation3::from(point + z * q[k]),
                         joint_frame.rotation,
                     );
-                    (
-                        pose,
-                        Motion {
-                            angular: Vector3::zeros(),
-                            linear: z,
-                        },
-                    )
+                    (pose, Motion { angular: Vector3::zeros(), linear: z })
                 }
             };
             let velocity = parent_velocity.add_scaled(&axis, dq[k]);
@@ -192,14 +178,12 @@ impl<const N: usize> Model<N> {
 
     /// Pose of a named frame in `base` at `q`.
     pub fn frame_pose<T: Real>(&self, q: &SVector<T, N>, frame: FrameId) -> IsometryMatrix3<T> {
-        self.kinematics(q, &SVector::zeros())
-            .frame_pose(self, frame)
+        self.kinematics(q, &SVector::zeros()).frame_pose(self, frame)
     }
 
     /// Geometric Jacobian (6×N, linear rows first) of a named frame at `q`.
     pub fn frame_jacobian<T: Real>(&self, q: &SVector<T, N>, frame: FrameId) -> SMatrix<T, 6, N> {
-        self.frame_jacobian_and_derivative(q, &SVector::zeros(), frame)
-            .0
+        self.frame_jacobian_and_derivative(q, &SVector::zeros(), frame).0
     }
 
     /// Geometric Jacobian `J(q)` of a named frame and its time derivative `J̇(q, q̇)`.

@@ -256,11 +256,7 @@ pub struct RigidInertia {
 impl RigidInertia {
     /// No mass.
     pub fn zero() -> Self {
-        Self {
-            mass: 0.0,
-            com: Vector3::zeros(),
-            inertia: Matrix3::zeros(),
-        }
+        Self { mass: 0.0, com: Vector3::zeros(), inertia: Matrix3::zeros() }
     }
 
     /// The same body seen from another frame: `pose` is this body's frame in the new frame.
@@ -288,11 +284,7 @@ impl RigidInertia {
             let d = b.com - com;
             (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * b.mass
         };
-        Self {
-            mass,
-            com,
-            inertia: self.inertia + shift(self) + other.inertia + shift(other),
-        }
+        Self { mass, com, inertia: self.inertia + shift(self) + other.inertia + shift(other) }
     }
 
     /// Checks that the mass is finite and ≥ 0 and the inertia finite, symmetric and positive
@@ -301,21 +293,11 @@ impl RigidInertia {
     /// # Errors
     /// [`ModelError::BadInertial`] naming `link` and the offending numbers.
     pub fn validate(&self, link: &str) -> Result<(), ModelError> {
-        let bad = |reason: String| {
-            Err(ModelError::BadInertial {
-                link: link.to_owned(),
-                reason,
-            })
-        };
+        let bad = |reason: String| Err(ModelError::BadInertial { link: link.to_owned(), reason });
         if !self.mass.is_finite() || self.mass < 0.0 {
             return bad(format!("mass {} kg must be finite and ≥ 0", self.mass));
         }
-        if self
-            .com
-            .iter()
-            .chain(self.inertia.iter())
-            .any(|x| !x.is_finite())
-        {
+        if self.com.iter().chain(self.inertia.iter()).any(|x| !x.is_finite()) {
             return bad("centre of mass or inertia is not finite".to_owned());
         }
         let eig = self.inertia.symmetric_eigenvalues();
@@ -404,19 +386,12 @@ impl<const N: usize> Model<N> {
     /// # Errors
     /// [`ModelError::UnknownFrame`] listing the frames that exist.
     pub fn frame_id(&self, name: &str) -> Result<FrameId, ModelError> {
-        self.frames
-            .iter()
-            .position(|f| f.name == name)
-            .map(FrameId)
-            .ok_or_else(|| ModelError::UnknownFrame {
+        self.frames.iter().position(|f| f.name == name).map(FrameId).ok_or_else(|| {
+            ModelError::UnknownFrame {
                 name: name.to_owned(),
-                known: self
-                    .frames
-                    .iter()
-                    .map(|f| f.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            })
+                known: self.frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
+            }
+        })
     }
 
     /// Gravity [m/s²] in `base`.
@@ -465,9 +440,9 @@ impl<const N: usize> Model<N> {
         if let Some((id, p)) = &payload {
             p.validate("payload")?;
             let frame = &self.frames[id.0];
-            let body = frame.body.ok_or_else(|| ModelError::PayloadOnBase {
-                frame: frame.name.clone(),
-            })?;
+            let body = frame
+                .body
+                .ok_or_else(|| ModelError::PayloadOnBase { frame: frame.name.clone() })?;
             bodies[body] = bodies[body].combined(&p.transformed(&frame.placement));
         }
         self.bodies = bodies;

@@ -69,12 +69,7 @@ impl ModelInfo {
         let frames = model
             .frames()
             .iter()
-            .map(|f| {
-                (
-                    f.name.clone(),
-                    f.body.map(|b| model.joints()[b].name.clone()),
-                )
-            })
+            .map(|f| (f.name.clone(), f.body.map(|b| model.joints()[b].name.clone())))
             .collect();
         Self {
             robot: model.name().to_owned(),

@@ -48,10 +48,7 @@ impl<T: Real> Motion<T> {
     /// The zero motion.
     #[inline(always)]
     pub fn zero() -> Self {
-        Self {
-            angular: Vector3::zeros(),
-            linear: Vector3::zeros(),
-        }
+        Self { angular: Vector3::zeros(), linear: Vector3::zeros() }
     }
 
     /// `self × other` (the motion cross product, Featherstone's `crm(self) · other`).
@@ -82,10 +79,7 @@ impl<T: Real> Motion<T> {
     /// `self + other · s`.
     #[inline(always)]
     pub fn add_scaled(&self, other: &Self, s: T) -> Self {
-        Self {
-            angular: self.angular + other.angular * s,
-            linear: self.linear + other.linear * s,
-        }
+        Self { angular: self.angular + other.angular * s, linear: self.linear + other.linear * s }
     }
 
     /// Velocity [m/s] of the body-fixed point at `p` (base frame) for this body motion.
@@ -108,19 +102,13 @@ impl<T: Real> Force<T> {
     /// The zero force.
     #[inline(always)]
     pub fn zero() -> Self {
-        Self {
-            moment: Vector3::zeros(),
-            force: Vector3::zeros(),
-        }
+        Self { moment: Vector3::zeros(), force: Vector3::zeros() }
     }
 
     /// `self + other`.
     #[inline(always)]
     pub fn add(&self, other: &Self) -> Self {
-        Self {
-            moment: self.moment + other.moment,
-            force: self.force + other.force,
-        }
+        Self { moment: self.moment + other.moment, force: self.force + other.force }
     }
 }
 
@@ -141,11 +129,7 @@ impl<T: Real> SpatialInertia<T> {
     /// No mass.
     #[inline(always)]
     pub fn zero() -> Self {
-        Self {
-            mass: T::zero(),
-            first_moment: Vector3::zeros(),
-            rotational: Matrix3::zeros(),
-        }
+        Self { mass: T::zero(), first_moment: Vector3::zeros(), rotational: Matrix3::zeros() }
     }
 
     /// A body of mass `mass` [kg] with centre of mass `com` [m] and rotational inertia
@@ -159,11 +143,7 @@ impl<T: Real> SpatialInertia<T> {
         for k in 0..3 {
             rotational[(k, k)] += hc;
         }
-        Self {
-            mass,
-            first_moment,
-            rotational,
-        }
+        Self { mass, first_moment, rotational }
     }
 
     /// `self + other` (the composite of two bodies).
@@ -209,10 +189,7 @@ impl<T: Real> CoriolisOperator<T> {
     /// The zero operator.
     #[inline(always)]
     pub fn zero() -> Self {
-        Self {
-            angular: Matrix3::zeros(),
-            momentum: Vector3::zeros(),
-        }
+        Self { angular: Matrix3::zeros(), momentum: Vector3::zeros() }
     }
 
     /// `B(V)` for the inertia `inertia` moving with `velocity`.
@@ -241,28 +218,19 @@ impl<T: Real> CoriolisOperator<T> {
             s01 - n.z,  x.m22 + vh, s12 + n.x,
             s02 + n.y,  s12 - n.x,  x.m33 + vh,
         );
-        Self {
-            angular,
-            momentum: momentum.force,
-        }
+        Self { angular, momentum: momentum.force }
     }
 
     /// `self + other`.
     #[inline(always)]
     pub fn add(&self, other: &Self) -> Self {
-        Self {
-            angular: self.angular + other.angular,
-            momentum: self.momentum + other.momentum,
-        }
+        Self { angular: self.angular + other.angular, momentum: self.momentum + other.momentum }
     }
 
     /// `B S` for a motion `S`, as a force.
     #[inline(always)]
     pub fn apply(&self, s: &Motion<T>) -> Force<T> {
-        Force {
-            moment: self.angular * s.angular,
-            force: -self.momentum.cross(&s.angular),
-        }
+        Force { moment: self.angular * s.angular, force: -self.momentum.cross(&s.angular) }
     }
 
     /// `Bᵀ S` for a motion `S`, as a force (its linear part is always zero).
@@ -300,39 +268,25 @@ mod tests {
         m.fixed_view_mut::<3, 3>(0, 0).copy_from(&i.rotational);
         m.fixed_view_mut::<3, 3>(0, 3).copy_from(&h);
         m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-h));
-        m.fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&(Matrix3::identity() * i.mass));
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&(Matrix3::identity() * i.mass));
         m
     }
 
     fn v6(m: &Motion<f64>) -> Vector6<f64> {
-        Vector6::new(
-            m.angular.x,
-            m.angular.y,
-            m.angular.z,
-            m.linear.x,
-            m.linear.y,
-            m.linear.z,
-        )
+        Vector6::new(m.angular.x, m.angular.y, m.angular.z, m.linear.x, m.linear.y, m.linear.z)
     }
 
     fn f6(f: &Force<f64>) -> Vector6<f64> {
-        Vector6::new(
-            f.moment.x, f.moment.y, f.moment.z, f.force.x, f.force.y, f.force.z,
-        )
+        Vector6::new(f.moment.x, f.moment.y, f.moment.z, f.force.x, f.force.y, f.force.z)
     }
 
     fn sample() -> (SpatialInertia<f64>, Motion<f64>, Motion<f64>) {
         let inertia_com = Matrix3::new(0.3, 0.01, -0.02, 0.01, 0.2, 0.03, -0.02, 0.03, 0.25);
         let i = SpatialInertia::from_com(2.5, &Vector3::new(0.3, -0.2, 0.7), &inertia_com);
-        let v = Motion {
-            angular: Vector3::new(0.4, -1.1, 0.7),
-            linear: Vector3::new(-0.3, 0.9, 0.2),
-        };
-        let s = Motion {
-            angular: Vector3::new(0.1, 0.5, -0.8),
-            linear: Vector3::new(0.6, -0.4, 0.3),
-        };
+        let v =
+            Motion { angular: Vector3::new(0.4, -1.1, 0.7), linear: Vector3::new(-0.3, 0.9, 0.2) };
+        let s =
+            Motion { angular: Vector3::new(0.1, 0.5, -0.8), linear: Vector3::new(0.6, -0.4, 0.3) };
         (i, v, s)
     }
 

@@ -28,10 +28,8 @@ pub fn count_dof(path: &Path) -> Result<usize, ModelError> {
 }
 
 fn read(path: &Path) -> Result<urdf_rs::Robot, ModelError> {
-    urdf_rs::read_file(path).map_err(|e| ModelError::Urdf {
-        path: path.to_owned(),
-        message: e.to_string(),
-    })
+    urdf_rs::read_file(path)
+        .map_err(|e| ModelError::Urdf { path: path.to_owned(), message: e.to_string() })
 }
 
 fn pose(p: &urdf_rs::Pose) -> IsometryMatrix3<f64> {
@@ -46,33 +44,21 @@ fn pose(p: &urdf_rs::Pose) -> IsometryMatrix3<f64> {
 
 fn link_inertia(link: &urdf_rs::Link) -> Result<RigidInertia, ModelError> {
     let i = &link.inertial.inertia;
-    let tensor = Matrix3::new(
-        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
-    );
-    let local = RigidInertia {
-        mass: link.inertial.mass.value,
-        com: Vector3::zeros(),
-        inertia: tensor,
-    };
+    let tensor = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
+    let local =
+        RigidInertia { mass: link.inertial.mass.value, com: Vector3::zeros(), inertia: tensor };
     local.validate(&link.name)?;
     Ok(local.transformed(&pose(&link.inertial.origin)))
 }
 
 fn is_moving(kind: &JointType) -> bool {
-    matches!(
-        kind,
-        JointType::Revolute | JointType::Continuous | JointType::Prismatic
-    )
+    matches!(kind, JointType::Revolute | JointType::Continuous | JointType::Prismatic)
 }
 
 impl Chain {
     fn from_robot(robot: &urdf_rs::Robot) -> Result<Self, ModelError> {
-        let link_index: HashMap<&str, usize> = robot
-            .links
-            .iter()
-            .enumerate()
-            .map(|(i, l)| (l.name.as_str(), i))
-            .collect();
+        let link_index: HashMap<&str, usize> =
+            robot.links.iter().enumerate().map(|(i, l)| (l.name.as_str(), i)).collect();
         let mut parent_joint: Vec<Option<usize>> = vec![None; robot.links.len()];
         let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
         for (j, joint) in robot.joints.iter().enumerate() {
@@ -90,13 +76,10 @@ impl Chain {
                 });
             }
             let find = |name: &str| {
-                link_index
-                    .get(name)
-                    .copied()
-                    .ok_or_else(|| ModelError::UnknownLink {
-                        joint: joint.name.clone(),
-                        link: name.to_owned(),
-                    })
+                link_index.get(name).copied().ok_or_else(|| ModelError::UnknownLink {
+                    joint: joint.name.clone(),
+                    link: name.to_owned(),
+                })
             };
             let (parent, child) = (find(&joint.parent.link)?, find(&joint.child.link)?);
             if let Some(first) = parent_joint[child] {
@@ -109,9 +92,8 @@ impl Chain {
             parent_joint[child] = Some(j);
             children[parent].push(j);
         }
-        let roots: Vec<usize> = (0..robot.links.len())
-            .filter(|&l| parent_joint[l].is_none())
-            .collect();
+        let roots: Vec<usize> =
+            (0..robot.links.len()).filter(|&l| parent_joint[l].is_none()).collect();
         if roots.len() != 1 {
             return Err(ModelError::Roots {
                 count: roots.len(),
@@ -141,11 +123,7 @@ impl Chain {
                     link_index,
                     link_index[joint.child.link.as_str()],
                 )?;
-                let here = if is_moving(&joint.joint_type) {
-                    Some(j)
-                } else {
-                    below
-                };
+                let here = if is_moving(&joint.joint_type) { Some(j) } else { below };
                 if let (Some(a), Some(b)) = (found, here) {
                     return Err(ModelError::Tree {
                         link: robot.links[link].name.clone(),
@@ -170,11 +148,7 @@ impl Chain {
         let mut stack = vec![(roots[0], None::<usize>, IsometryMatrix3::identity())];
         while let Some((link, body, placement)) = stack.pop() {
             let urdf_link = &robot.links[link];
-            chain.frames.push(Frame {
-                name: urdf_link.name.clone(),
-                body,
-                placement,
-            });
+            chain.frames.push(Frame { name: urdf_link.name.clone(), body, placement });
             let inertia = link_inertia(urdf_link)?;
             if let Some(b) = body {
                 chain.bodies[b] = chain.bodies[b].combined(&inertia.transformed(&placement));
@@ -186,11 +160,7 @@ impl Chain {
                 if is_moving(&joint.joint_type) {
                     chain.joints.push(moving_joint(joint, origin)?);
                     chain.bodies.push(RigidInertia::zero());
-                    stack.push((
-                        child,
-                        Some(chain.joints.len() - 1),
-                        IsometryMatrix3::identity(),
-                    ));
+                    stack.push((child, Some(chain.joints.len() - 1), IsometryMatrix3::identity()));
                 } else {
                     stack.push((child, body, origin));
                 }
@@ -199,11 +169,7 @@ impl Chain {
         // Every moving body needs mass or inertia; name the link that carries the body frame.
         for (k, body) in chain.bodies.iter().enumerate() {
             if body.mass == 0.0 && body.inertia.iter().all(|x| *x == 0.0) {
-                let link = chain
-                    .frames
-                    .iter()
-                    .find(|f| f.body == Some(k))
-                    .map(|f| f.name.clone());
+                let link = chain.frames.iter().find(|f| f.body == Some(k)).map(|f| f.name.clone());
                 return Err(ModelError::MissingInertial {
                     link: link.unwrap_or_default(),
                     joint: chain.joints[k].name.clone(),
@@ -219,12 +185,7 @@ fn moving_joint(joint: &urdf_rs::Joint, origin: IsometryMatrix3<f64>) -> Result<
     let axis = Vector3::new(x, y, z);
     let norm = axis.norm();
     if !norm.is_finite() || norm < 1e-9 {
-        return Err(ModelError::BadAxis {
-            joint: joint.name.clone(),
-            x,
-            y,
-            z,
-        });
+        return Err(ModelError::BadAxis { joint: joint.name.clone(), x, y, z });
     }
     let l = &joint.limit;
     let (kind, lower, upper) = match joint.joint_type {
@@ -232,12 +193,7 @@ fn moving_joint(joint: &urdf_rs::Joint, origin: IsometryMatrix3<f64>) -> Result<
         JointType::Continuous => (JointKind::Revolute, f64::NEG_INFINITY, f64::INFINITY),
         _ => (JointKind::Revolute, l.lower, l.upper),
     };
-    let limits = JointLimits {
-        lower,
-        upper,
-        velocity: l.velocity,
-        effort: l.effort,
-    };
+    let limits = JointLimits { lower, upper, velocity: l.velocity, effort: l.effort };
     let usable = |v: f64| v.is_finite() && v > 0.0;
     if lower.is_nan()
         || upper.is_nan()
@@ -253,13 +209,7 @@ fn moving_joint(joint: &urdf_rs::Joint, origin: IsometryMatrix3<f64>) -> Result<
             effort: l.effort,
         });
     }
-    Ok(Joint {
-        name: joint.name.clone(),
-        kind,
-        origin,
-        axis: axis / norm,
-        limits,
-    })
+    Ok(Joint { name: joint.name.clone(), kind, origin, axis: axis / norm, limits })
 }
 
 impl<const N: usize> Model<N> {
@@ -278,10 +228,8 @@ impl<const N: usize> Model<N> {
     /// # Errors
     /// As [`Model::from_urdf_file`].
     pub fn from_urdf_str(xml: &str) -> Result<Self, ModelError> {
-        let robot = urdf_rs::read_from_string(xml).map_err(|e| ModelError::Urdf {
-            path: "<string>".into(),
-            message: e.to_string(),
-        })?;
+        let robot = urdf_rs::read_from_string(xml)
+            .map_err(|e| ModelError::Urdf { path: "<string>".into(), message: e.to_string() })?;
         Self::from_robot(&robot)
     }
 

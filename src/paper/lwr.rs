@@ -30,31 +30,19 @@ fn run(
     mismatch: bool,
     duration: f64,
 ) -> Result<Run<7>, PaperError> {
-    let controller_model = if mismatch {
-        "model-lwr-isir.toml"
-    } else {
-        "model-lwr.toml"
-    };
+    let controller_model = if mismatch { "model-lwr-isir.toml" } else { "model-lwr.toml" };
     let controller = setup.lwr_controller(controller_model, law)?;
-    let mut plant = Plant::new(
-        setup.lwr_model("model-lwr.toml")?,
-        SVector::from(Q0),
-        SVector::zeros(),
-    )?;
+    let mut plant =
+        Plant::new(setup.lwr_model("model-lwr.toml")?, SVector::from(Q0), SVector::zeros())?;
     plant.set_substeps(setup.substeps);
     let mut run = Run {
         label: label.to_owned(),
-        trajectory: Trajectory {
-            base: Default::default(),
-            rows: [Profile::Hold; 7],
-        },
+        trajectory: Trajectory { base: Default::default(), rows: [Profile::Hold; 7] },
         controller,
         plant,
         duration,
         period: setup.lwr_period,
-        measurement: Measurement::Robot {
-            cutoff_hz: setup.velocity_cutoff_hz,
-        },
+        measurement: Measurement::Robot { cutoff_hz: setup.velocity_cutoff_hz },
         external_estimate_gain: 1.0,
         record: true,
     };
@@ -67,13 +55,8 @@ fn run(
 /// # Errors
 /// If a configuration file does not load.
 pub fn exp1(setup: &Setup, mismatch: bool, duration: f64) -> Result<Vec<Run<7>>, PaperError> {
-    let sine = |amplitude: f64| Profile::Sine {
-        amplitude,
-        period: 5.0,
-        phase: 0.0,
-        ramp: 1.0,
-        end: 10.0,
-    };
+    let sine =
+        |amplitude: f64| Profile::Sine { amplitude, period: 5.0, phase: 0.0, ramp: 1.0, end: 10.0 };
     let rows = [
         sine(0.10),
         sine(0.10),
@@ -87,20 +70,14 @@ pub fn exp1(setup: &Setup, mismatch: bool, duration: f64) -> Result<Vec<Run<7>>,
         run(
             setup,
             "with γ",
-            Law::Hierarchical {
-                gamma: true,
-                compensate_external: false,
-            },
+            Law::Hierarchical { gamma: true, compensate_external: false },
             mismatch,
             duration,
         )?,
         run(
             setup,
             "without γ",
-            Law::Hierarchical {
-                gamma: false,
-                compensate_external: false,
-            },
+            Law::Hierarchical { gamma: false, compensate_external: false },
             mismatch,
             duration,
         )?,
@@ -119,10 +96,7 @@ pub fn exp2_loads(setup: &Setup) -> Result<Vec<ScheduledLoad>, PaperError> {
         force: Vector3::new(0.0, 89.0, 0.0),
         torque: Vector3::new(0.0, 0.0, 5.0),
     };
-    let joint = Load::JointTorque {
-        joint: 0,
-        torque: 27.0,
-    };
+    let joint = Load::JointTorque { joint: 0, torque: 27.0 };
     Ok(vec![
         ScheduledLoad::new(1.0, 3.0, wrench),
         ScheduledLoad::new(5.0, 7.0, joint),
@@ -140,20 +114,14 @@ pub fn exp2(setup: &Setup, mismatch: bool, duration: f64) -> Result<Vec<Run<7>>,
         run(
             setup,
             "case 1",
-            Law::Hierarchical {
-                gamma: true,
-                compensate_external: false,
-            },
+            Law::Hierarchical { gamma: true, compensate_external: false },
             mismatch,
             duration,
         )?,
         run(
             setup,
             "case 2",
-            Law::Hierarchical {
-                gamma: true,
-                compensate_external: true,
-            },
+            Law::Hierarchical { gamma: true, compensate_external: true },
             mismatch,
             duration,
         )?,

@@ -109,17 +109,9 @@ fn run(
     })
 }
 
-const PROPOSED: Law = Law::Hierarchical {
-    gamma: true,
-    compensate_external: false,
-};
-const PROPOSED_CASE2: Law = Law::Hierarchical {
-    gamma: true,
-    compensate_external: true,
-};
-const FL: Law = Law::FeedbackLinearisation {
-    external_feedback: 1.0,
-};
+const PROPOSED: Law = Law::Hierarchical { gamma: true, compensate_external: false };
+const PROPOSED_CASE2: Law = Law::Hierarchical { gamma: true, compensate_external: true };
+const FL: Law = Law::FeedbackLinearisation { external_feedback: 1.0 };
 
 /// Simulation #1: convergence from initial errors while tracking, Table II sim. #1 gains.
 ///
@@ -129,14 +121,7 @@ pub fn sim1(setup: &Setup, duration: f64) -> Result<Vec<Run<6>>, PaperError> {
     let gains = "hierarchy-planar6-sim1.toml";
     Ok(vec![
         run(setup, "proposed", gains, PROPOSED, sim1_start(), duration)?,
-        run(
-            setup,
-            "feedback linearisation",
-            gains,
-            FL,
-            sim1_start(),
-            duration,
-        )?,
+        run(setup, "feedback linearisation", gains, FL, sim1_start(), duration)?,
     ])
 }
 
@@ -149,27 +134,12 @@ pub fn sim2(setup: &Setup, duration: f64) -> Result<Vec<Run<6>>, PaperError> {
     let gains = "hierarchy-planar6-sim23.toml";
     let mismatch = sim2_mismatch();
     let mut runs = vec![
-        run(
-            setup,
-            "proposed",
-            gains,
-            PROPOSED,
-            desired_start(),
-            duration,
-        )?,
-        run(
-            setup,
-            "feedback linearisation",
-            gains,
-            FL,
-            desired_start(),
-            duration,
-        )?,
+        run(setup, "proposed", gains, PROPOSED, desired_start(), duration)?,
+        run(setup, "feedback linearisation", gains, FL, desired_start(), duration)?,
     ];
     for r in &mut runs {
         r.controller.set_mismatch(mismatch);
-        r.plant
-            .set_friction(Friction::viscous(SVector::from_element(0.05)))?;
+        r.plant.set_friction(Friction::viscous(SVector::from_element(0.05)))?;
     }
     Ok(runs)
 }
@@ -188,22 +158,8 @@ pub fn sim3_loads(setup: &Setup) -> Result<Vec<ScheduledLoad>, PaperError> {
                 torque: Vector3::zeros(),
             },
         ),
-        ScheduledLoad::new(
-            3.0,
-            5.0,
-            Load::JointTorque {
-                joint: 0,
-                torque: 50.0,
-            },
-        ),
-        ScheduledLoad::new(
-            7.5,
-            8.5,
-            Load::JointTorque {
-                joint: 2,
-                torque: 30.0,
-            },
-        ),
+        ScheduledLoad::new(3.0, 5.0, Load::JointTorque { joint: 0, torque: 50.0 }),
+        ScheduledLoad::new(7.5, 8.5, Load::JointTorque { joint: 2, torque: 30.0 }),
     ])
 }
 
@@ -218,22 +174,13 @@ pub fn sim3(setup: &Setup, duration: f64) -> Result<Vec<Run<6>>, PaperError> {
     let start = desired_start();
     let mut runs = vec![
         run(setup, "proposed, case 1", gains, PROPOSED, start, duration)?,
-        run(
-            setup,
-            "proposed, case 2",
-            gains,
-            PROPOSED_CASE2,
-            start,
-            duration,
-        )?,
+        run(setup, "proposed, case 2", gains, PROPOSED_CASE2, start, duration)?,
         run(setup, "feedback linearisation", gains, FL, start, duration)?,
         run(
             setup,
             "feedback linearisation, 95 %",
             gains,
-            Law::FeedbackLinearisation {
-                external_feedback: 0.95,
-            },
+            Law::FeedbackLinearisation { external_feedback: 0.95 },
             start,
             duration,
         )?,
@@ -241,9 +188,7 @@ pub fn sim3(setup: &Setup, duration: f64) -> Result<Vec<Run<6>>, PaperError> {
             setup,
             "feedback linearisation, no feedback",
             gains,
-            Law::FeedbackLinearisation {
-                external_feedback: 0.0,
-            },
+            Law::FeedbackLinearisation { external_feedback: 0.0 },
             start,
             duration,
         )?,
@@ -272,11 +217,8 @@ pub fn montecarlo_draw(
     let offset = SVector::from_fn(|k, _| rng.random_range(0.0..0.07) * m[(k, k)]);
     let scale = rng.random_range(0.9..1.1);
     let friction = SVector::from_fn(|_, _| rng.random_range(0.0..0.02));
-    let mismatch = ModelMismatch {
-        mass_diagonal_offset: offset,
-        coriolis_scale: scale,
-        ..Default::default()
-    };
+    let mismatch =
+        ModelMismatch { mass_diagonal_offset: offset, coriolis_scale: scale, ..Default::default() };
     Ok((mismatch, Friction::viscous(friction)))
 }
 
@@ -294,22 +236,8 @@ pub fn montecarlo_runs(
     let gains = "hierarchy-planar6-sim23.toml";
     let (mismatch, friction) = montecarlo_draw(setup, seed, index)?;
     let mut runs = [
-        run(
-            setup,
-            "proposed",
-            gains,
-            PROPOSED,
-            desired_start(),
-            duration,
-        )?,
-        run(
-            setup,
-            "feedback linearisation",
-            gains,
-            FL,
-            desired_start(),
-            duration,
-        )?,
+        run(setup, "proposed", gains, PROPOSED, desired_start(), duration)?,
+        run(setup, "feedback linearisation", gains, FL, desired_start(), duration)?,
     ];
     for r in &mut runs {
         r.controller.set_mismatch(mismatch);

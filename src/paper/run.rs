@@ -128,9 +128,7 @@ impl<const N: usize> Run<N> {
             .map(|l| match &l.task {
                 Task::Translation { .. } => "m",
                 Task::Joints { joints }
-                    if joints
-                        .iter()
-                        .all(|&k| model.joints()[k].kind == JointKind::Prismatic) =>
+                    if joints.iter().all(|&k| model.joints()[k].kind == JointKind::Prismatic) =>
                 {
                     "m"
                 }
@@ -186,13 +184,11 @@ impl<const N: usize> Run<N> {
                 trace.q.push(self.plant.q().iter().copied().collect());
             }
             max_torque = max_torque.max(tau.amax());
-            self.plant
-                .step(&tau, self.period)
-                .map_err(|e| PaperError::Sim {
-                    run: self.label.clone(),
-                    t,
-                    message: e.to_string(),
-                })?;
+            self.plant.step(&tau, self.period).map_err(|e| PaperError::Sim {
+                run: self.label.clone(),
+                t,
+                message: e.to_string(),
+            })?;
         }
         let summary = RunSummary {
             label: self.label.clone(),

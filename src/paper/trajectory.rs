@@ -51,20 +51,11 @@ impl Profile {
     pub fn eval(&self, t: f64) -> (f64, f64, f64) {
         match *self {
             Profile::Hold => (0.0, 0.0, 0.0),
-            Profile::Sine {
-                amplitude,
-                period,
-                phase,
-                ramp,
-                end,
-            } => {
+            Profile::Sine { amplitude, period, phase, ramp, end } => {
                 let t = t.max(0.0);
                 let (a, da, dda) = smoothstep(t, 0.0, ramp);
-                let (b, db, ddb) = if end.is_finite() {
-                    smoothstep(t, end - ramp, ramp)
-                } else {
-                    (0.0, 0.0, 0.0)
-                };
+                let (b, db, ddb) =
+                    if end.is_finite() { smoothstep(t, end - ramp, ramp) } else { (0.0, 0.0, 0.0) };
                 // e = a (1 − b)
                 let s = a * (1.0 - b);
                 let ds = da * (1.0 - b) - a * db;
@@ -116,13 +107,7 @@ mod tests {
     /// inside the ramp, at its end and after it; everything starts at zero.
     #[test]
     fn profile_derivatives_are_consistent() {
-        let p = Profile::Sine {
-            amplitude: 0.1,
-            period: 3.0,
-            phase: 0.7,
-            ramp: 1.0,
-            end: 6.0,
-        };
+        let p = Profile::Sine { amplitude: 0.1, period: 3.0, phase: 0.7, ramp: 1.0, end: 6.0 };
         assert_eq!(p.eval(0.0), (0.0, 0.0, 0.0));
         assert_eq!(p.eval(6.0), (0.0, 0.0, 0.0));
         assert_eq!(p.eval(9.0), (0.0, 0.0, 0.0));
@@ -139,10 +124,7 @@ mod tests {
         for &t in &[1.0, 5.0] {
             let (_, v1, a1) = p.eval(t - 1e-9);
             let (_, v2, a2) = p.eval(t + 1e-9);
-            assert!(
-                (v1 - v2).abs() < 1e-9 && (a1 - a2).abs() < 1e-6,
-                "continuity at {t}"
-            );
+            assert!((v1 - v2).abs() < 1e-9 && (a1 - a2).abs() < 1e-6, "continuity at {t}");
         }
     }
 }

@@ -33,10 +33,7 @@ impl<'a> Canvas<'a> {
         (width, height): (u32, u32),
         font: &'static FontRef<'static>,
     ) -> Self {
-        Self {
-            bitmap: BitMapBackend::with_buffer(rgb, (width, height)),
-            font,
-        }
+        Self { bitmap: BitMapBackend::with_buffer(rgb, (width, height)), font }
     }
 
     /// Width (sum of advances and kerning, as plotters measures it) and height (plotters'
@@ -212,13 +209,7 @@ impl DrawingBackend for Canvas<'_> {
                 let (px, py) = (pos.0 + tx, pos.1 + ty);
                 if px >= 0 && py >= 0 && (px as u32) < canvas_w && (py as u32) < canvas_h {
                     let alpha = color.alpha * f64::from(coverage.min(1.0));
-                    result = bitmap.draw_pixel(
-                        (px, py),
-                        BackendColor {
-                            alpha,
-                            rgb: color.rgb,
-                        },
-                    );
+                    result = bitmap.draw_pixel((px, py), BackendColor { alpha, rgb: color.rgb });
                 }
             });
             if result.is_err() {
@@ -298,12 +289,7 @@ impl Coverage {
                 }
             }
         }
-        Some(Self {
-            x0,
-            y0,
-            width,
-            cells,
-        })
+        Some(Self { x0, y0, width, cells })
     }
 
     fn blend(
@@ -317,10 +303,7 @@ impl Coverage {
                 let y = self.y0 + (i / self.width) as i32;
                 bitmap.draw_pixel(
                     (x, y),
-                    BackendColor {
-                        alpha: color.alpha * f64::from(c),
-                        rgb: color.rgb,
-                    },
+                    BackendColor { alpha: color.alpha * f64::from(c), rgb: color.rgb },
                 )?;
             }
         }

@@ -75,11 +75,7 @@ pub struct Series {
 impl Series {
     /// A series from its label, times and values.
     pub fn new(label: impl Into<String>, t: Vec<f64>, y: Vec<f64>) -> Self {
-        Self {
-            label: label.into(),
-            t,
-            y,
-        }
+        Self { label: label.into(), t, y }
     }
 }
 
@@ -196,11 +192,7 @@ pub fn write_png(
         .ok()
         .and_then(|n| n.checked_mul(height_per_panel))
         .unwrap_or(u32::MAX);
-    let size_error = || PlotError::Size {
-        path: path.to_owned(),
-        width,
-        height,
-    };
+    let size_error = || PlotError::Size { path: path.to_owned(), width, height };
     if !(MIN_WIDTH..=MAX_SIDE).contains(&width)
         || height_per_panel < MIN_PANEL_HEIGHT
         || height > MAX_SIDE
@@ -208,12 +200,9 @@ pub fn write_png(
         return Err(size_error());
     }
     let style = Style::new(width, height_per_panel);
-    let heights = style
-        .panel_heights(!figure.title.is_empty(), panels, height)
-        .ok_or_else(size_error)?;
-    render(path, width, height, |root| {
-        draw_figure(root, figure, &style, &heights)
-    })
+    let heights =
+        style.panel_heights(!figure.title.is_empty(), panels, height).ok_or_else(size_error)?;
+    render(path, width, height, |root| draw_figure(root, figure, &style, &heights))
 }
 
 /// Renders `histogram` to a PNG file at `path`, `width` × `height` pixels.
@@ -223,26 +212,16 @@ pub fn write_histogram_png(
     width: u32,
     height: u32,
 ) -> Result<(), PlotError> {
-    let size_error = || PlotError::Size {
-        path: path.to_owned(),
-        width,
-        height,
-    };
+    let size_error = || PlotError::Size { path: path.to_owned(), width, height };
     if !(MIN_WIDTH..=MAX_SIDE).contains(&width) || !(MIN_PANEL_HEIGHT..=MAX_SIDE).contains(&height)
     {
         return Err(size_error());
     }
-    check_bins(histogram).map_err(|reason| PlotError::Bins {
-        path: path.to_owned(),
-        reason,
-    })?;
+    check_bins(histogram).map_err(|reason| PlotError::Bins { path: path.to_owned(), reason })?;
     let style = Style::new(width, height);
-    let heights = style
-        .panel_heights(!histogram.title.is_empty(), 1, height)
-        .ok_or_else(size_error)?;
-    render(path, width, height, |root| {
-        draw_histogram(root, histogram, &style, heights[0])
-    })
+    let heights =
+        style.panel_heights(!histogram.title.is_empty(), 1, height).ok_or_else(size_error)?;
+    render(path, width, height, |root| draw_histogram(root, histogram, &style, heights[0]))
 }
 
 type Area<'a> = DrawingArea<Canvas<'a>, Shift>;
@@ -275,9 +254,7 @@ fn render(
     draw: impl FnOnce(&Area<'_>) -> DrawResult,
 ) -> Result<(), PlotError> {
     let Some(font) = font() else {
-        return Err(PlotError::Font {
-            path: path.to_owned(),
-        });
+        return Err(PlotError::Font { path: path.to_owned() });
     };
     let mut rgb = vec![0u8; width as usize * height as usize * 3];
     {
@@ -286,15 +263,10 @@ fn render(
             .map_err(msg)
             .and_then(|()| draw(&root))
             .and_then(|()| root.present().map_err(msg))
-            .map_err(|message| PlotError::Draw {
-                path: path.to_owned(),
-                message,
-            })?;
+            .map_err(|message| PlotError::Draw { path: path.to_owned(), message })?;
     }
-    write_rgb_png(path, width, height, &rgb).map_err(|message| PlotError::Write {
-        path: path.to_owned(),
-        message,
-    })
+    write_rgb_png(path, width, height, &rgb)
+        .map_err(|message| PlotError::Write { path: path.to_owned(), message })
 }
 
 fn write_rgb_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), String> {
@@ -330,9 +302,8 @@ struct Style {
 
 impl Style {
     fn new(width: u32, height_per_panel: u32) -> Self {
-        let scale = (f64::from(width) / 1000.0)
-            .min(f64::from(height_per_panel) / 200.0)
-            .clamp(0.7, 2.5);
+        let scale =
+            (f64::from(width) / 1000.0).min(f64::from(height_per_panel) / 200.0).clamp(0.7, 2.5);
         Self { scale }
     }
 
@@ -345,11 +316,7 @@ impl Style {
     }
 
     fn figure_title_h(&self, has_title: bool) -> u32 {
-        if has_title {
-            self.px(40.0)
-        } else {
-            self.px(8.0)
-        }
+        if has_title { self.px(40.0) } else { self.px(8.0) }
     }
 
     fn panel_title_h(&self) -> u32 {
@@ -419,11 +386,9 @@ impl YAxis {
         }
         match self {
             YAxis::Linear { .. } => Some(y),
-            YAxis::Log { lo, .. } => Some(if y > 0.0 {
-                y.log10().max(f64::from(lo))
-            } else {
-                f64::from(lo)
-            }),
+            YAxis::Log { lo, .. } => {
+                Some(if y > 0.0 { y.log10().max(f64::from(lo)) } else { f64::from(lo) })
+            }
         }
     }
 }
@@ -434,13 +399,10 @@ fn usable(v: f64) -> bool {
 
 /// Smallest and largest of the usable values, `None` if there are none.
 fn extent(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
-    values
-        .into_iter()
-        .filter(|v| usable(*v))
-        .fold(None, |acc, v| match acc {
-            None => Some((v, v)),
-            Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
-        })
+    values.into_iter().filter(|v| usable(*v)).fold(None, |acc, v| match acc {
+        None => Some((v, v)),
+        Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
+    })
 }
 
 /// A linear range around `lo..=hi` with a 5 % margin (or around a constant value);
@@ -457,11 +419,7 @@ fn linear_axis(extent: Option<(f64, f64)>, floor_zero: bool) -> YAxis {
         let pad = (hi - lo) * 0.05;
         (lo - pad, hi + pad)
     };
-    if floor_zero && lo < 0.0 {
-        YAxis::Linear { lo: 0.0, hi }
-    } else {
-        YAxis::Linear { lo, hi }
-    }
+    if floor_zero && lo < 0.0 { YAxis::Linear { lo: 0.0, hi } } else { YAxis::Linear { lo, hi } }
 }
 
 /// Whole decades around the positive values; `tail` extends the bottom for bars of the
@@ -473,27 +431,16 @@ fn log_axis(values: impl IntoIterator<Item = f64>, tail: bool) -> YAxis {
     let lo = if tail { lo * 0.5 } else { lo };
     let lo_dec = lo.log10().floor() as i32;
     let hi_dec = (hi.log10().ceil() as i32).max(lo_dec + 1);
-    YAxis::Log {
-        lo: lo_dec,
-        hi: hi_dec,
-    }
+    YAxis::Log { lo: lo_dec, hi: hi_dec }
 }
 
 /// The x range of the whole figure: all usable sample times.
 fn time_range(figure: &Figure) -> Range<f64> {
-    let times = figure
-        .panels
-        .iter()
-        .flat_map(|p| &p.series)
-        .flat_map(|s| s.t.iter().copied());
+    let times = figure.panels.iter().flat_map(|p| &p.series).flat_map(|s| s.t.iter().copied());
     match extent(times) {
         None => 0.0..1.0,
         Some((lo, hi)) if hi - lo <= (lo.abs().max(hi.abs()) * 1e-12).max(1e-100) => {
-            let pad = if lo.abs() > 1e-100 {
-                lo.abs() * 0.05
-            } else {
-                0.5
-            };
+            let pad = if lo.abs() > 1e-100 { lo.abs() * 0.05 } else { 0.5 };
             (lo - pad)..(hi + pad)
         }
         Some((lo, hi)) => lo..hi,
@@ -564,11 +511,7 @@ fn draw_frame<'a, 'b>(
         ));
         let y = style.panel_title_h() as i32 / 2 + style.px(2.0) as i32;
         title_area
-            .draw_text(
-                frame.title,
-                &font,
-                ((style.left_margin() + style.y_axis_w()) as i32, y),
-            )
+            .draw_text(frame.title, &font, ((style.left_margin() + style.y_axis_w()) as i32, y))
             .map_err(msg)?;
     }
     // Under the bottom plot: tick labels and the description, with room below for its
@@ -612,11 +555,7 @@ fn draw_frame<'a, 'b>(
         .light_line_style(light)
         .axis_style(TEXT)
         .x_max_light_lines(4)
-        .y_max_light_lines(if matches!(frame.y, YAxis::Log { .. }) {
-            0
-        } else {
-            4
-        })
+        .y_max_light_lines(if matches!(frame.y, YAxis::Log { .. }) { 0 } else { 4 })
         .y_desc(frame.y_label);
     if let Some(x_label) = frame.x_axis {
         mesh.x_desc(x_label);
@@ -657,10 +596,7 @@ fn finish_frame(
                 plotters::style::text_anchor::VPos::Center,
             ),
         );
-        chart
-            .plotting_area()
-            .draw(&Text::new(note.to_owned(), (x, y), font))
-            .map_err(msg)?;
+        chart.plotting_area().draw(&Text::new(note.to_owned(), (x, y), font)).map_err(msg)?;
     }
     // Just outside the plot area, where plotters draws its left and bottom axis lines.
     let (xs, ys) = chart.plotting_area().get_pixel_range();
@@ -689,20 +625,12 @@ fn draw_figure(root: &Area<'_>, figure: &Figure, style: &Style, heights: &[u32])
     draw_title(&header, &figure.title, style)?;
     let x = time_range(figure);
     let placeholder = [Panel::default()];
-    let panels: &[Panel] = if figure.panels.is_empty() {
-        &placeholder
-    } else {
-        &figure.panels
-    };
+    let panels: &[Panel] = if figure.panels.is_empty() { &placeholder } else { &figure.panels };
     for (i, (panel, height)) in panels.iter().zip(heights).enumerate() {
         let (area, below) = rest.split_vertically(*height);
         rest = below;
         let bottom = i + 1 == panels.len();
-        let note = if figure.panels.is_empty() {
-            Some("no panels")
-        } else {
-            None
-        };
+        let note = if figure.panels.is_empty() { Some("no panels") } else { None };
         draw_panel(
             root,
             &area,
@@ -725,13 +653,7 @@ fn draw_title(header: &Area<'_>, title: &str, style: &Style) -> DrawResult {
         plotters::style::text_anchor::HPos::Center,
         plotters::style::text_anchor::VPos::Center,
     ));
-    header
-        .draw_text(
-            title,
-            &font,
-            (w as i32 / 2, h as i32 / 2 + style.px(4.0) as i32),
-        )
-        .map_err(msg)
+    header.draw_text(title, &font, (w as i32 / 2, h as i32 / 2 + style.px(4.0) as i32)).map_err(msg)
 }
 
 fn draw_panel(
@@ -750,18 +672,9 @@ fn draw_panel(
             .flat_map(|s| s.y.iter().take(s.t.len()).copied())
             .chain(panel.hlines.iter().copied())
     };
-    let y = if panel.log_y {
-        log_axis(values(), false)
-    } else {
-        linear_axis(extent(values()), false)
-    };
-    let frame = Frame {
-        title: &panel.title,
-        y_label: &panel.y_label,
-        x_axis,
-        x: x.clone(),
-        y,
-    };
+    let y =
+        if panel.log_y { log_axis(values(), false) } else { linear_axis(extent(values()), false) };
+    let frame = Frame { title: &panel.title, y_label: &panel.y_label, x_axis, x: x.clone(), y };
     let mut chart = draw_frame(area, style, &frame)?;
     let y_range = y.range();
     // Shading in pixels, over the whole height of the plot area.
@@ -793,23 +706,18 @@ fn draw_panel(
         drawn |= !segments.is_empty();
         let dot = style.px(2.0).max(1);
         let elements =
-            segments
-                .into_iter()
-                .map(|segment| -> DynElement<'static, Canvas<'_>, (f64, f64)> {
-                    if segment.len() == 1 {
-                        Circle::new(segment[0], dot, color.filled()).into_dyn()
-                    } else {
-                        PathElement::new(segment, color.stroke_width(stroke)).into_dyn()
-                    }
-                });
+            segments.into_iter().map(|segment| -> DynElement<'static, Canvas<'_>, (f64, f64)> {
+                if segment.len() == 1 {
+                    Circle::new(segment[0], dot, color.filled()).into_dyn()
+                } else {
+                    PathElement::new(segment, color.stroke_width(stroke)).into_dyn()
+                }
+            });
         let anno = chart.draw_series(elements).map_err(msg)?;
         if !series.label.is_empty() {
             let legend = style.px(18.0) as i32;
             anno.label(series.label.as_str()).legend(move |(lx, ly)| {
-                PathElement::new(
-                    vec![(lx, ly), (lx + legend, ly)],
-                    color.stroke_width(stroke),
-                )
+                PathElement::new(vec![(lx, ly), (lx + legend, ly)], color.stroke_width(stroke))
             });
         }
     }
@@ -887,13 +795,7 @@ fn decimate(
             }
             _ => {
                 flush(&mut bucket, &mut segment);
-                bucket = Some(Bucket {
-                    column,
-                    first: point,
-                    min: point,
-                    max: point,
-                    last: point,
-                });
+                bucket = Some(Bucket { column, first: point, min: point, max: point, last: point });
             }
         }
     }
@@ -938,35 +840,22 @@ fn draw_histogram(root: &Area<'_>, h: &Histogram, style: &Style, height: u32) ->
     } else {
         linear_axis(extent(counts().chain(std::iter::once(0.0))), true)
     };
-    let frame = Frame {
-        title: "",
-        y_label: &h.y_label,
-        x_axis: Some(&h.x_label),
-        x: x.clone(),
-        y,
-    };
+    let frame = Frame { title: "", y_label: &h.y_label, x_axis: Some(&h.x_label), x: x.clone(), y };
     let mut chart = draw_frame(&area, style, &frame)?;
     let base = y.range().start;
     let color = PALETTE[0];
     let bars = h.counts.iter().enumerate().filter_map(|(i, &c)| {
         let top = if c == 0 { None } else { y.map(c as f64) }?;
-        Some(Rectangle::new(
-            [(h.edges[i], base), (h.edges[i + 1], top)],
-            color.mix(0.8).filled(),
-        ))
+        Some(Rectangle::new([(h.edges[i], base), (h.edges[i + 1], top)], color.mix(0.8).filled()))
     });
     chart.draw_series(bars).map_err(msg)?;
     let y_range = y.range();
-    let vlines = h
-        .vlines
-        .iter()
-        .filter(|v| usable(**v) && x.contains(v))
-        .map(|&v| {
-            PathElement::new(
-                vec![(v, y_range.start), (v, y_range.end)],
-                PALETTE[3].stroke_width(style.px(2.0).max(1)),
-            )
-        });
+    let vlines = h.vlines.iter().filter(|v| usable(**v) && x.contains(v)).map(|&v| {
+        PathElement::new(
+            vec![(v, y_range.start), (v, y_range.end)],
+            PALETTE[3].stroke_width(style.px(2.0).max(1)),
+        )
+    });
     chart.draw_series(vlines).map_err(msg)?;
     let note = h.counts.iter().all(|&c| c == 0).then_some("no samples");
     finish_frame(root, &chart, style, note)
@@ -1004,14 +893,8 @@ mod tests {
             linear_axis(extent([f64::INFINITY]), false),
             YAxis::Linear { lo: 0.0, hi: 1.0 }
         ));
-        assert!(matches!(
-            log_axis([2e-5, 0.0, -1.0, 30.0], false),
-            YAxis::Log { lo: -5, hi: 2 }
-        ));
-        assert!(matches!(
-            log_axis([1.0, 1.0], false),
-            YAxis::Log { lo: 0, hi: 1 }
-        ));
+        assert!(matches!(log_axis([2e-5, 0.0, -1.0, 30.0], false), YAxis::Log { lo: -5, hi: 2 }));
+        assert!(matches!(log_axis([1.0, 1.0], false), YAxis::Log { lo: 0, hi: 1 }));
         assert_eq!(YAxis::Log { lo: -5, hi: 2 }.map(-3.0), Some(-5.0));
     }
 

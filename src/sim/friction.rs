@@ -49,19 +49,12 @@ impl<const N: usize> Friction<N> {
 
     /// Viscous friction only, coefficients `viscous` [N·m·s/rad].
     pub fn viscous(viscous: SVector<f64, N>) -> Self {
-        Self {
-            viscous,
-            ..Self::none()
-        }
+        Self { viscous, ..Self::none() }
     }
 
     /// Viscous and Coulomb friction with the default smoothing velocity.
     pub fn viscous_coulomb(viscous: SVector<f64, N>, coulomb: SVector<f64, N>) -> Self {
-        Self {
-            viscous,
-            coulomb,
-            coulomb_velocity: DEFAULT_COULOMB_VELOCITY,
-        }
+        Self { viscous, coulomb, coulomb_velocity: DEFAULT_COULOMB_VELOCITY }
     }
 
     /// Checks the coefficients: finite and ≥ 0, the smoothing velocity finite and > 0.

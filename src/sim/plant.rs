@@ -134,11 +134,7 @@ impl<const N: usize> Plant<N> {
     /// [`SimError::BadState`] if it is not finite; the state is unchanged then.
     pub fn set_state(&mut self, q: SVector<f64, N>, dq: SVector<f64, N>) -> Result<(), SimError> {
         if let Some(joint) = non_finite(&q, &dq) {
-            return Err(SimError::BadState {
-                joint,
-                q: q[joint],
-                dq: dq[joint],
-            });
+            return Err(SimError::BadState { joint, q: q[joint], dq: dq[joint] });
         }
         self.q = q;
         self.dq = dq;
@@ -175,24 +171,14 @@ impl<const N: usize> Plant<N> {
         let magnitude = scheduled.load.magnitude();
         let (start, end) = (scheduled.start, scheduled.end);
         if start.is_nan() || end.is_nan() || start > end || !magnitude.is_finite() {
-            return Err(SimError::BadLoad {
-                start,
-                end,
-                magnitude,
-            });
+            return Err(SimError::BadLoad { start, end, magnitude });
         }
         match scheduled.load {
             Load::JointTorque { joint, .. } if joint >= N => {
                 return Err(SimError::UnknownJoint { joint, dof: N });
             }
-            Load::Wrench {
-                frame: FrameId(frame),
-                ..
-            } if frame >= self.model.frames().len() => {
-                return Err(SimError::UnknownFrame {
-                    frame,
-                    frames: self.model.frames().len(),
-                });
+            Load::Wrench { frame: FrameId(frame), .. } if frame >= self.model.frames().len() => {
+                return Err(SimError::UnknownFrame { frame, frames: self.model.frames().len() });
             }
             _ => {}
         }
@@ -221,21 +207,14 @@ impl<const N: usize> Plant<N> {
         for scheduled in self.loads.iter().filter(|s| s.is_active(t)) {
             match scheduled.load {
                 Load::JointTorque { joint, torque } => tau_ext[joint] += torque,
-                Load::Wrench {
-                    frame,
-                    force,
-                    torque,
-                } => {
+                Load::Wrench { frame, force, torque } => {
                     let Some(body) = self.model.frame(frame).body else {
                         continue; // a frame fixed to the base: the base takes the wrench.
                     };
                     let kin = kinematics
                         .get_or_insert_with(|| self.model.kinematics(q, &SVector::zeros()));
                     let p: Vector3<f64> = kin.frame_pose(&self.model, frame).translation.vector;
-                    let spatial = Force {
-                        moment: torque + p.cross(&force),
-                        force,
-                    };
+                    let spatial = Force { moment: torque + p.cross(&force), force };
                     for j in 0..=body {
                         tau_ext[j] += kin.axis[j].dot(&spatial);
                     }
@@ -268,13 +247,11 @@ impl<const N: usize> Plant<N> {
         tau: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>, SimError> {
         let tau_net = tau + self.external_torque(t_load, q) - self.friction.torque(dq);
-        self.model
-            .forward_dynamics(q, dq, &tau_net)
-            .ok_or_else(|| match non_finite(q, dq) {
-                // A stage state that overflowed makes M non-finite too: say what it was.
-                Some(joint) => SimError::NonFinite { t: t_step, joint },
-                None => SimError::Singular { t: t_step },
-            })
+        self.model.forward_dynamics(q, dq, &tau_net).ok_or_else(|| match non_finite(q, dq) {
+            // A stage state that overflowed makes M non-finite too: say what it was.
+            Some(joint) => SimError::NonFinite { t: t_step, joint },
+            None => SimError::Singular { t: t_step },
+        })
     }
 
     /// Advances the state by `dt` \[s\] with the commanded torque `tau` [N·m, N] held, in
@@ -294,10 +271,7 @@ impl<const N: usize> Plant<N> {
             return Err(SimError::BadStep { dt });
         }
         if let Some(joint) = (0..N).find(|&k| !tau[k].is_finite()) {
-            return Err(SimError::BadTorque {
-                joint,
-                value: tau[joint],
-            });
+            return Err(SimError::BadTorque { joint, value: tau[joint] });
         }
         let t0 = self.t;
         let h = dt / self.substeps as f64;

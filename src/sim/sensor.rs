@@ -23,11 +23,7 @@ pub struct SensorConfig {
 
 impl Default for SensorConfig {
     fn default() -> Self {
-        Self {
-            noise_std: 0.0,
-            quantum: 0.0,
-            seed: 0,
-        }
+        Self { noise_std: 0.0, quantum: 0.0, seed: 0 }
     }
 }
 
@@ -82,10 +78,7 @@ impl<const N: usize> Sensor<N> {
 
     /// The robot as it is: `f32` positions only ([`SensorConfig::default`]).
     pub fn robot() -> Self {
-        Self {
-            robot_like: true,
-            ..Self::ideal()
-        }
+        Self { robot_like: true, ..Self::ideal() }
     }
 
     /// The settings (for the ideal sensor: zero noise and quantum).
@@ -113,9 +106,7 @@ impl<const N: usize> Sensor<N> {
             self.last = *q;
             return self.last;
         }
-        let SensorConfig {
-            noise_std, quantum, ..
-        } = self.config;
+        let SensorConfig { noise_std, quantum, .. } = self.config;
         for k in 0..N {
             let mut x = q[k];
             if noise_std > 0.0 {
