@@ -4,12 +4,14 @@
 //! - [`control`]: task hierarchies and the hierarchical impedance tracking law.
 //! - [`sim`]: the simulated robot: RK4 plant with friction and external loads, `f32` sensor.
 //! - [`paper`]: the paper's simulations and experiments, reproduced in simulation.
+//! - [`daemon`]: the FRI session state machine and cycle of the real-time daemon.
 //! - [`demo`]: `lwrd demo`, what runs so far, without hardware.
 //! - [`record`]: recording and PNG plots of time series (fonts embedded).
 //!
 //! The FRI datagrams live in the workspace crate [`fri_protocol`].
 
 pub mod control;
+pub mod daemon;
 pub mod demo;
 pub mod model;
 pub mod paper;

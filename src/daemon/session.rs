@@ -1,0 +1,584 @@
+//! The FRI session of the LWR (7 joints, as FRI 1.x fixes): what the daemon answers to every measurement datagram, as the state
+//! machine of `DESIGN.md` and the KRC's rules of `shared/reference/fri-protocol.md` §2.
+//!
+//! ```text
+//! Waiting ──packet──▶ Monitoring ──start──▶ Starting ──KRC in CMD, drives on──▶ Engaging
+//!    ▲                  ▲    ▲                                                    │ blended in
+//!    │                  │    └──────────── Stopping ◀──stop── Running ◀──────────┘
+//!    │                  │                      (blend out, friStop)
+//!  (silence)            └── recover ── Faulted ◀── Braking ◀── any fault
+//! ```
+//!
+//! - **Commands**: flags fixed once, joint impedance with added torque (`0x0035`), stiffness
+//!   and damping sent as zero. `jntPos` mirrors the KRC: `cmdJntPos + cmdJntPosFriOffset`
+//!   in MON or with drives off, `msrJntPos` in CMD (so the KRC's interpolator and speed
+//!   limit see no deviation). `addJntTrq` is zero except in CMD with drives on.
+//! - **Handshake** through the KRL user data (the FRI-Library convention, the same as the
+//!   simulated peer's): `intData[14]` = strategy 30, `intData[15]` = 10 to ask for
+//!   `friStart`, 20 for `friStop`; the KRL program reports the interface state itself.
+//! - **Engaging**: the desired values are latched at the pose where CMD begins and the
+//!   torque is blended in over `blend_time`, so nothing jumps. **Stopping** blends it out
+//!   before asking for `friStop`.
+//! - **Torque sent**: `addJntTrq = τ − g_robot` when the robot compensates gravity
+//!   (`gravity_compensation = "robot"`, the real LWR: the KRC adds the gravity it reports in
+//!   `msr.data.gravity`, so the joints receive exactly our `τ`, our model's gravity and
+//!   payload included), `τ` when it does not.
+//! - **Safety** (each limit from [`SessionConfig`]): a non-finite input or output, a joint
+//!   past its position margin or velocity limit, a task error past its bound, too many
+//!   missing packets, the KRC leaving CMD by itself, or the quality falling below the
+//!   minimum → **Braking** (joint damping only, for `brake_time`) → `friStop` requested →
+//!   **Faulted**, which refuses motion until [`Request::Recover`]. Torques are saturated to
+//!   a fraction of the URDF effort and rate-limited; both are counted.
+//!
+//! # Real-time
+//!
+//! [`Session::on_measurement`] and [`Session::on_silence`] do not allocate, lock, log or
+//! make system calls; building a session allocates.
+
+use crate::control::{Controller, Desired, VelocityEstimator};
+use crate::paper::Trajectory;
+use fri_protocol::{
+    CmdDatagram, CommandData, CommandFlags, FriState, KrlData, MsrDatagram, Quality, SendCounter,
+    SeqEvent, SeqTracker,
+};
+use nalgebra::SVector;
+
+/// Joints of an FRI robot.
+pub const N: usize = fri_protocol::NUM_JOINTS;
+
+/// A joint vector.
+type Joints = SVector<f64, N>;
+
+/// Where the session is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    /// No measurement yet (or none for a while).
+    Waiting,
+    /// FRI in MON: mirroring, no torque.
+    Monitoring,
+    /// `friStart` requested; waiting for CMD with drives on.
+    Starting,
+    /// CMD: the torque is being blended in.
+    Engaging,
+    /// CMD: holding or tracking.
+    Running,
+    /// Blending out, then `friStop`.
+    Stopping,
+    /// A fault: joint damping only.
+    Braking,
+    /// After a fault: no motion until recovered.
+    Faulted,
+}
+
+/// Why the session stopped the robot. `Copy`, numbers only.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Fault {
+    /// A measured value was not finite.
+    #[error("non-finite {field}[{index}] in the measurement")]
+    NonFiniteInput {
+        /// The datagram field.
+        field: &'static str,
+        /// Its index.
+        index: usize,
+    },
+    /// The controller produced a non-finite torque.
+    #[error("non-finite commanded torque on joint {joint}")]
+    NonFiniteTorque {
+        /// 0-based joint.
+        joint: usize,
+    },
+    /// A joint came closer to its position limit than the margin.
+    #[error("joint {joint} at {q:.4} rad, within the margin of its limit {limit:.4} rad")]
+    PositionLimit {
+        /// 0-based joint.
+        joint: usize,
+        /// Its position [rad].
+        q: f64,
+        /// The limit it approached [rad].
+        limit: f64,
+    },
+    /// A joint moved faster than allowed.
+    #[error("joint {joint} at {dq:.3} rad/s, limit {limit:.3} rad/s")]
+    VelocityLimit {
+        /// 0-based joint.
+        joint: usize,
+        /// Its velocity [rad/s].
+        dq: f64,
+        /// The limit [rad/s].
+        limit: f64,
+    },
+    /// A level's task error grew past its bound.
+    #[error("level {level} error {error:.4} past its bound {bound:.4}")]
+    TaskError {
+        /// 1-based level.
+        level: usize,
+        /// The error norm (m or rad).
+        error: f64,
+        /// The bound.
+        bound: f64,
+    },
+    /// Too many measurements in a row did not arrive.
+    #[error("{missed} measurements missing in a row (at most {allowed})")]
+    MissedPackets {
+        /// Missing in a row.
+        missed: u32,
+        /// Allowed.
+        allowed: u32,
+    },
+    /// The KRC left CMD (or cut the drives) while we were commanding.
+    #[error("the KRC left command mode (state {state:?}, power {power:#x})")]
+    KrcLeftCommand {
+        /// The interface state it reported.
+        state: FriState,
+        /// Its drive power bits.
+        power: u16,
+    },
+    /// The link quality fell below the minimum while commanding.
+    #[error("FRI quality {quality:?} below the minimum {minimum:?}")]
+    Quality {
+        /// Reported.
+        quality: Quality,
+        /// Required.
+        minimum: Quality,
+    },
+}
+
+/// What the non-RT side asks of the session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Request {
+    /// Engage: ask for `friStart`, blend the torque in, hold the pose.
+    Start,
+    /// Blend out and ask for `friStop`.
+    Stop,
+    /// Leave `Faulted` (back to `Monitoring`).
+    Recover,
+}
+
+/// Who compensates gravity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GravityCompensation {
+    /// The KRC adds the gravity it reports (the real LWR): send `τ − g_robot`.
+    Robot,
+    /// Nobody does: send `τ`.
+    None,
+}
+
+/// Limits and timings of a session (the `[session]` and `[safety]` parts of the daemon's
+/// configuration).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionConfig {
+    /// Time to blend the torque in at engage and out at stop [s].
+    pub blend_time: f64,
+    /// How long to brake before `friStop` [s].
+    pub brake_time: f64,
+    /// Joint damping while braking [N·m·s/rad].
+    pub brake_damping: f64,
+    /// Per-joint torque limit [N·m] (saturate and count).
+    pub torque_limit: Joints,
+    /// Largest change of the commanded torque per second [N·m/s] (saturate and count).
+    pub torque_rate_limit: f64,
+    /// Distance to the position limits that faults [rad].
+    pub position_margin: f64,
+    /// Velocity limits that fault [rad/s].
+    pub velocity_limit: Joints,
+    /// Bound of each level's task error that faults (`INFINITY`: none).
+    pub task_error_bound: [f64; N],
+    /// Measurements that may be missing in a row.
+    pub max_missed: u32,
+    /// The lowest quality to keep commanding with.
+    pub min_quality: Quality,
+    /// Who compensates gravity.
+    pub gravity_compensation: GravityCompensation,
+    /// KRL user-data index of the strategy request (remote → KRL).
+    pub strategy_index: usize,
+    /// KRL user-data index of the start/stop request (remote → KRL).
+    pub command_index: usize,
+}
+
+impl SessionConfig {
+    /// Safe defaults for `model`: blend 0.5 s, brake 0.5 s at 5 N·m·s/rad, torques limited
+    /// to 90 % of the URDF effort and to 10 N·m per millisecond, faults at 0.05 rad from a
+    /// position limit, at the URDF velocity limit, after 3 missing measurements, below OK;
+    /// no task-error bound; the robot compensates gravity; the FRI-Library handshake indices.
+    pub fn defaults(model: &crate::model::Model<N>) -> Self {
+        Self {
+            blend_time: 0.5,
+            brake_time: 0.5,
+            brake_damping: 5.0,
+            torque_limit: model.effort_limits() * 0.9,
+            torque_rate_limit: 10_000.0,
+            position_margin: 0.05,
+            velocity_limit: model.velocity_limits(),
+            task_error_bound: [f64::INFINITY; N],
+            max_missed: 3,
+            min_quality: Quality::Ok,
+            gravity_compensation: GravityCompensation::Robot,
+            strategy_index: 14,
+            command_index: 15,
+        }
+    }
+}
+
+/// The KRL request codes of the handshake.
+pub mod krl {
+    /// Joint impedance, the strategy torque control runs in.
+    pub const STRATEGY_JOINT_IMPEDANCE: i32 = 30;
+    /// Ask for `friStart`.
+    pub const START: i32 = 10;
+    /// Ask for `friStop`.
+    pub const STOP: i32 = 20;
+}
+
+/// Counters the status reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Measurements answered.
+    pub cycles: u64,
+    /// Measurement datagrams whose content was rejected (non-finite values).
+    pub rejected: u64,
+    /// Duplicates and old datagrams ignored.
+    pub ignored: u64,
+    /// Measurements missing (sequence gaps and silences).
+    pub missed: u64,
+    /// Cycles with a saturated joint torque.
+    pub torque_saturated: u64,
+    /// Cycles with a rate-limited joint torque.
+    pub rate_limited: u64,
+}
+
+/// The FRI session.
+#[derive(Debug)]
+pub struct Session {
+    config: SessionConfig,
+    controller: Controller<N>,
+    velocity: VelocityEstimator<N>,
+    send: SendCounter,
+    tracker: SeqTracker,
+    state: State,
+    /// Time of the last state change [s].
+    since: f64,
+    /// Time of the last measurement [s].
+    last_time: f64,
+    desired: Desired<N>,
+    trajectory: Option<(Trajectory<N>, f64)>,
+    last_tau: Joints,
+    missed_in_row: u32,
+    fault: Option<Fault>,
+    counters: Counters,
+    pending: Option<Request>,
+    period: f64,
+}
+
+impl Session {
+    /// A session commanding through `controller`.
+    pub fn new(
+        config: SessionConfig,
+        controller: Controller<N>,
+        velocity: VelocityEstimator<N>,
+    ) -> Self {
+        Self {
+            config,
+            controller,
+            velocity,
+            send: SendCounter::new(1),
+            tracker: SeqTracker::new(),
+            state: State::Waiting,
+            since: 0.0,
+            last_time: 0.0,
+            desired: Desired::default(),
+            trajectory: None,
+            last_tau: SVector::zeros(),
+            missed_in_row: 0,
+            fault: None,
+            counters: Counters::default(),
+            pending: None,
+            period: 1e-3,
+        }
+    }
+
+    /// The state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// The fault that brought the session to `Braking`/`Faulted`, if any.
+    pub fn fault(&self) -> Option<Fault> {
+        self.fault
+    }
+
+    /// The counters.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The controller (its last output and decoupling).
+    pub fn controller(&self) -> &Controller<N> {
+        &self.controller
+    }
+
+    /// The desired values of the last cycle.
+    pub fn desired(&self) -> &Desired<N> {
+        &self.desired
+    }
+
+    /// Queues a request; it acts at the next measurement (a cycle boundary).
+    pub fn request(&mut self, request: Request) {
+        self.pending = Some(request);
+    }
+
+    /// Starts `trajectory` (offsets about the current desired values) at the next cycle,
+    /// if running; returns the trajectory it replaces (to be dropped off the RT thread).
+    pub fn start_trajectory(&mut self, mut trajectory: Trajectory<N>) -> Option<Trajectory<N>> {
+        trajectory.base = self.desired;
+        self.trajectory.replace((trajectory, f64::NAN)).map(|(t, _)| t)
+    }
+
+    fn enter(&mut self, state: State, now: f64) {
+        self.state = state;
+        self.since = now;
+    }
+
+    fn fail(&mut self, fault: Fault, now: f64) {
+        if self.fault.is_none() {
+            self.fault = Some(fault);
+        }
+        if !matches!(self.state, State::Braking | State::Faulted) {
+            self.enter(State::Braking, now);
+        }
+    }
+
+    /// No measurement arrived within the expected time: counts it, and faults after
+    /// `max_missed` in a row while commanding.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn on_silence(&mut self, now: f64) {
+        self.missed_in_row += 1;
+        self.counters.missed += 1;
+        if self.missed_in_row > self.config.max_missed && self.commanding() {
+            let (missed, allowed) = (self.missed_in_row, self.config.max_missed);
+            self.fail(Fault::MissedPackets { missed, allowed }, now);
+        }
+    }
+
+    fn commanding(&self) -> bool {
+        matches!(self.state, State::Engaging | State::Running | State::Stopping | State::Braking)
+    }
+
+    /// The answer to a measurement datagram received at `now` [s] (a monotonic clock), or
+    /// `None` for a duplicate or old datagram (which is not answered).
+    ///
+    /// # Real-time
+    /// No allocation, no locks, no system calls.
+    pub fn on_measurement(&mut self, msr: &MsrDatagram, now: f64) -> Option<CmdDatagram> {
+        let gap = match self.tracker.observe(msr.header.send_seq_count) {
+            SeqEvent::Duplicate | SeqEvent::Old { .. } => {
+                self.counters.ignored += 1;
+                return None;
+            }
+            SeqEvent::Gap { missed } => u32::from(missed),
+            SeqEvent::First | SeqEvent::InOrder => 0,
+        };
+        self.counters.cycles += 1;
+        self.counters.missed += u64::from(gap);
+        if msr.interface.desired_msr_sample_time > 0.0 {
+            self.period = f64::from(msr.interface.desired_msr_sample_time);
+        }
+        let dt = self.period * f64::from(gap + 1);
+        self.missed_in_row = 0;
+        if gap > self.config.max_missed && self.commanding() {
+            self.fail(Fault::MissedPackets { missed: gap, allowed: self.config.max_missed }, now);
+        }
+        self.last_time = now;
+        if self.state == State::Waiting {
+            self.enter(State::Monitoring, now);
+        }
+        let mut cmd = CmdDatagram {
+            header: self.send.reply_header(&msr.header),
+            krl: KrlData::default(),
+            command: CommandData { flags: CommandFlags::JOINT_IMPEDANCE, ..CommandData::default() },
+        };
+        cmd.krl.int_data[self.config.strategy_index] = krl::STRATEGY_JOINT_IMPEDANCE;
+        let mirror = msr.data.mirror_jnt_pos();
+        cmd.command.jnt_pos = mirror;
+
+        if let Err(bad) = msr.check_finite() {
+            self.counters.rejected += 1;
+            self.fail(Fault::NonFiniteInput { field: bad.field, index: bad.index }, now);
+            // Answer anyway: mirrored (it may itself be non-finite only where the KRC sent
+            // garbage; then send the last good command's positions instead).
+            if cmd.command.check_finite().is_err() {
+                cmd.command.jnt_pos = [0.0; 7];
+            }
+            return Some(self.finish(cmd, now, Joints::zeros()));
+        }
+
+        let q = Joints::from_fn(|k, _| f64::from(msr.data.msr_jnt_pos[k]));
+        let dq = self.velocity.update(&q, dt);
+        let in_cmd = msr.interface.state == FriState::Command && msr.robot.is_powered();
+
+        // Requests act at this cycle boundary.
+        if let Some(request) = self.pending.take() {
+            match (request, self.state) {
+                (Request::Start, State::Monitoring) => self.enter(State::Starting, now),
+                (Request::Stop, State::Starting) => self.enter(State::Monitoring, now),
+                (Request::Stop, State::Engaging | State::Running) => {
+                    self.enter(State::Stopping, now)
+                }
+                (Request::Recover, State::Faulted) => {
+                    self.fault = None;
+                    self.enter(State::Monitoring, now);
+                }
+                _ => {}
+            }
+        }
+
+        // The KRC's own transitions.
+        let in_mon = msr.interface.state == FriState::Monitor;
+        match self.state {
+            State::Starting if in_cmd => {
+                self.desired = self.controller.hold(&q);
+                self.last_tau = Joints::zeros();
+                self.enter(State::Engaging, now);
+            }
+            // friStop done.
+            State::Stopping if in_mon && now - self.since >= self.config.blend_time => {
+                self.enter(State::Monitoring, now);
+            }
+            State::Engaging | State::Running | State::Stopping if !in_cmd => {
+                let fault =
+                    Fault::KrcLeftCommand { state: msr.interface.state, power: msr.robot.power };
+                self.fail(fault, now);
+            }
+            // Nothing to brake with outside CMD: the KRC holds the robot itself.
+            State::Braking if !in_cmd => self.enter(State::Faulted, now),
+            _ => {}
+        }
+        if self.commanding() && msr.interface.quality < self.config.min_quality {
+            self.fail(
+                Fault::Quality { quality: msr.interface.quality, minimum: self.config.min_quality },
+                now,
+            );
+        }
+
+        // Start/stop requests to the KRL program.
+        cmd.krl.int_data[self.config.command_index] = match self.state {
+            State::Starting | State::Engaging | State::Running => krl::START,
+            State::Stopping if now - self.since >= self.config.blend_time => krl::STOP,
+            State::Stopping => krl::START,
+            State::Braking if now - self.since >= self.config.brake_time => krl::STOP,
+            State::Braking => krl::START,
+            _ => krl::STOP,
+        };
+
+        let mut tau_cmd = Joints::zeros();
+        if in_cmd && self.commanding() {
+            cmd.command.jnt_pos = msr.data.msr_jnt_pos;
+            let tau = match self.state {
+                State::Braking => -dq * self.config.brake_damping,
+                _ => {
+                    self.desired = match &mut self.trajectory {
+                        Some((trajectory, start)) => {
+                            if start.is_nan() {
+                                *start = now;
+                            }
+                            trajectory.at(now - *start)
+                        }
+                        None => self.desired,
+                    };
+                    let tau_ext = Joints::from_fn(|k, _| f64::from(msr.data.est_ext_jnt_trq[k]));
+                    let out = *self.controller.step(&q, &dq, &self.desired, Some(&tau_ext));
+                    let blend = match self.state {
+                        State::Engaging => {
+                            ((now - self.since) / self.config.blend_time).clamp(0.0, 1.0)
+                        }
+                        State::Stopping => {
+                            (1.0 - (now - self.since) / self.config.blend_time).clamp(0.0, 1.0)
+                        }
+                        _ => 1.0,
+                    };
+                    if self.state == State::Engaging && blend >= 1.0 {
+                        self.enter(State::Running, now);
+                    }
+                    if let Some(fault) = self.check_state(&q, &dq, &out.error) {
+                        self.fail(fault, now);
+                    }
+                    let gravity = match self.config.gravity_compensation {
+                        GravityCompensation::Robot => {
+                            Joints::from_fn(|k, _| f64::from(msr.data.gravity[k]))
+                        }
+                        GravityCompensation::None => SVector::zeros(),
+                    };
+                    (out.tau - gravity) * blend
+                }
+            };
+            tau_cmd = tau;
+        }
+        Some(self.finish(cmd, now, tau_cmd))
+    }
+
+    /// The first position, velocity or task-error limit the state violates.
+    fn check_state(&self, q: &Joints, dq: &Joints, error: &Joints) -> Option<Fault> {
+        let margin = self.config.position_margin;
+        for (k, joint) in self.controller.model().joints().iter().enumerate() {
+            let l = &joint.limits;
+            if q[k] < l.lower + margin {
+                return Some(Fault::PositionLimit { joint: k, q: q[k], limit: l.lower });
+            }
+            if q[k] > l.upper - margin {
+                return Some(Fault::PositionLimit { joint: k, q: q[k], limit: l.upper });
+            }
+            if dq[k].abs() > self.config.velocity_limit[k] {
+                return Some(Fault::VelocityLimit {
+                    joint: k,
+                    dq: dq[k],
+                    limit: self.config.velocity_limit[k],
+                });
+            }
+        }
+        for (i, level) in self.controller.hierarchy().levels().iter().enumerate() {
+            let e = error.rows(level.offset, level.dim()).norm();
+            if e > self.config.task_error_bound[i] {
+                return Some(Fault::TaskError {
+                    level: i + 1,
+                    error: e,
+                    bound: self.config.task_error_bound[i],
+                });
+            }
+        }
+        None
+    }
+
+    /// Safety shaping of the torque, then the datagram.
+    fn finish(&mut self, mut cmd: CmdDatagram, now: f64, tau: Joints) -> CmdDatagram {
+        let mut tau = tau;
+        if let Some(joint) = tau.iter().position(|t| !t.is_finite()) {
+            self.fail(Fault::NonFiniteTorque { joint }, now);
+            tau = SVector::zeros();
+        }
+        let max_step = self.config.torque_rate_limit * self.period;
+        let mut saturated = false;
+        let mut limited = false;
+        for k in 0..N {
+            let step = tau[k] - self.last_tau[k];
+            if step.abs() > max_step {
+                tau[k] = self.last_tau[k] + max_step.copysign(step);
+                limited = true;
+            }
+            let limit = self.config.torque_limit[k];
+            if tau[k].abs() > limit {
+                tau[k] = limit.copysign(tau[k]);
+                saturated = true;
+            }
+        }
+        self.counters.torque_saturated += u64::from(saturated);
+        self.counters.rate_limited += u64::from(limited);
+        self.last_tau = tau;
+        for k in 0..N {
+            cmd.command.add_jnt_trq[k] = tau[k] as f32;
+        }
+        cmd
+    }
+}

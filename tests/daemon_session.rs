@@ -1,0 +1,210 @@
+//! The FRI session against a scripted KRC (no dynamics, no UDP): the FRI rules it must keep
+//! (flags fixed, positions mirrored, no torque outside CMD), the start and stop handshake
+//! through the KRL user data, the blend-in, and the fault path.
+
+mod common;
+
+use common::repo_path;
+use fri_protocol::{CommandFlags, ControlStrategy, FriState, Header, MsrDatagram, Quality};
+use lwrd::control::{Controller, Hierarchy, HierarchyConfig, Law, VelocityEstimator};
+use lwrd::daemon::{Fault, Request, Session, SessionConfig, State, krl};
+use lwrd::model::{Model, ModelConfig};
+
+fn session() -> Session {
+    let config = HierarchyConfig::load(&repo_path("config/hierarchy-lwr.toml")).unwrap();
+    let model: Model<7> =
+        ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
+    let hierarchy = Hierarchy::new(&config, &model).unwrap();
+    let defaults = SessionConfig::defaults(&model);
+    Session::new(
+        defaults,
+        Controller::new(model, hierarchy, Law::default()),
+        VelocityEstimator::new(None).unwrap(),
+    )
+}
+
+const Q0: [f32; 7] = [-0.7, -0.554, 0.22, 1.45, -0.24, -1.1, 0.4];
+
+/// A KRC that reports a standing robot: MON or CMD, quality, drives.
+struct Krc {
+    seq: u16,
+    state: FriState,
+    quality: Quality,
+    power: u16,
+    q: [f32; 7],
+}
+
+impl Krc {
+    fn new() -> Self {
+        Self { seq: 100, state: FriState::Monitor, quality: Quality::Perfect, power: 0x7F, q: Q0 }
+    }
+
+    fn msr(&mut self) -> MsrDatagram {
+        self.seq = self.seq.wrapping_add(1);
+        let mut m = MsrDatagram { header: Header::msr(self.seq, 0), ..MsrDatagram::default() };
+        m.interface.state = self.state;
+        m.interface.quality = self.quality;
+        m.interface.desired_msr_sample_time = 0.001;
+        m.robot.power = self.power;
+        m.robot.control = ControlStrategy::JointImpedance;
+        m.data.msr_jnt_pos = self.q;
+        m.data.cmd_jnt_pos = self.q;
+        m.data.cmd_jnt_pos_fri_offset = [0.001; 7];
+        m.data.gravity = [0.0, 29.4, 1.7, -11.8, 0.34, 0.01, 0.001];
+        m
+    }
+}
+
+#[test]
+fn monitor_mode_mirrors_and_sends_no_torque() {
+    let (mut s, mut krc) = (session(), Krc::new());
+    assert_eq!(s.state(), State::Waiting);
+    for k in 0..50 {
+        let msr = krc.msr();
+        let cmd =
+            s.on_measurement(&msr, k as f64 * 1e-3).expect("every new measurement is answered");
+        assert_eq!(cmd.header.refl_seq_count, msr.header.send_seq_count, "reflects the counter");
+        assert_eq!(cmd.command.flags, CommandFlags::JOINT_IMPEDANCE, "flags fixed");
+        assert_eq!(cmd.command.jnt_pos, msr.data.mirror_jnt_pos(), "mirrored");
+        assert_eq!(cmd.command.add_jnt_trq, [0.0; 7]);
+        assert_eq!(cmd.command.jnt_stiffness, [0.0; 7]);
+        assert_eq!(cmd.krl.int_data[14], krl::STRATEGY_JOINT_IMPEDANCE);
+        assert_eq!(cmd.krl.int_data[15], krl::STOP, "no start requested");
+    }
+    assert_eq!(s.state(), State::Monitoring);
+    // A duplicate is not answered.
+    krc.seq = krc.seq.wrapping_sub(1);
+    assert!(s.on_measurement(&krc.msr(), 0.06).is_none());
+    assert_eq!(s.counters().ignored, 1);
+}
+
+#[test]
+fn start_engage_run_and_stop() {
+    let (mut s, mut krc) = (session(), Krc::new());
+    let mut t = 0.0;
+    let mut step = |s: &mut Session, krc: &mut Krc| {
+        t += 1e-3;
+        s.on_measurement(&krc.msr(), t).unwrap()
+    };
+    step(&mut s, &mut krc);
+    s.request(Request::Start);
+    let cmd = step(&mut s, &mut krc);
+    assert_eq!(s.state(), State::Starting);
+    assert_eq!(cmd.krl.int_data[15], krl::START, "friStart requested through the KRL data");
+    assert_eq!(cmd.command.add_jnt_trq, [0.0; 7], "no torque before CMD");
+    // The KRL program switches to CMD: engage, blend in from zero.
+    krc.state = FriState::Command;
+    let first = step(&mut s, &mut krc);
+    assert_eq!(s.state(), State::Engaging);
+    assert_eq!(first.command.jnt_pos, krc.q, "in CMD jntPos follows msrJntPos");
+    let gravity_cancelled: f32 = first.command.add_jnt_trq.iter().map(|t| t.abs()).sum();
+    assert!(
+        gravity_cancelled < 1.0,
+        "the torque starts near zero: {:?}",
+        first.command.add_jnt_trq
+    );
+    let mut last = first;
+    for _ in 0..600 {
+        last = step(&mut s, &mut krc);
+    }
+    assert_eq!(s.state(), State::Running, "blended in after 0.5 s");
+    // Holding still at the latched pose: τ ≈ g(q) of our model; minus the KRC's gravity.
+    let g_model = s.controller().sweep().gravity;
+    let g_krc = krc.msr().data.gravity;
+    krc.seq = krc.seq.wrapping_sub(1);
+    for k in 0..7 {
+        let expected = g_model[k] as f32 - g_krc[k];
+        assert!(
+            (last.command.add_jnt_trq[k] - expected).abs() < 0.05,
+            "joint {k}: {} vs {expected}",
+            last.command.add_jnt_trq[k]
+        );
+    }
+    // Stop: blend out, then friStop, then MON.
+    s.request(Request::Stop);
+    step(&mut s, &mut krc);
+    assert_eq!(s.state(), State::Stopping, "{:?}", s.fault());
+    let mut requested_stop = false;
+    for _ in 0..600 {
+        let cmd = step(&mut s, &mut krc);
+        requested_stop |= cmd.krl.int_data[15] == krl::STOP;
+        if requested_stop {
+            krc.state = FriState::Monitor;
+        }
+    }
+    assert!(requested_stop);
+    assert_eq!(s.state(), State::Monitoring);
+    assert_eq!(s.fault(), None);
+}
+
+#[test]
+fn faults_brake_then_refuse_motion_until_recovered() {
+    let (mut s, mut krc) = (session(), Krc::new());
+    let mut t = 0.0;
+    s.on_measurement(&krc.msr(), t);
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    for _ in 0..700 {
+        t += 1e-3;
+        s.on_measurement(&krc.msr(), t);
+    }
+    assert_eq!(s.state(), State::Running);
+    // A NaN in the measurement.
+    let mut bad = krc.msr();
+    bad.data.msr_jnt_pos[3] = f32::NAN;
+    t += 1e-3;
+    let cmd = s.on_measurement(&bad, t).unwrap();
+    assert!(cmd.check_finite().is_ok(), "never a non-finite value on the wire");
+    assert_eq!(s.state(), State::Braking);
+    assert_eq!(s.fault(), Some(Fault::NonFiniteInput { field: "data.msr_jnt_pos", index: 3 }));
+    // Braking: joint damping only, then friStop; the KRC goes to MON: Faulted.
+    let mut asked_stop = false;
+    for _ in 0..700 {
+        t += 1e-3;
+        let cmd = s.on_measurement(&krc.msr(), t).unwrap();
+        if cmd.krl.int_data[15] == krl::STOP {
+            asked_stop = true;
+            krc.state = FriState::Monitor;
+        }
+    }
+    assert!(asked_stop);
+    assert_eq!(s.state(), State::Faulted);
+    // Start is refused while faulted; recover goes back to Monitoring.
+    s.request(Request::Start);
+    t += 1e-3;
+    s.on_measurement(&krc.msr(), t);
+    assert_eq!(s.state(), State::Faulted);
+    s.request(Request::Recover);
+    t += 1e-3;
+    s.on_measurement(&krc.msr(), t);
+    assert_eq!(s.state(), State::Monitoring);
+    assert_eq!(s.fault(), None);
+}
+
+#[test]
+fn krc_leaving_command_mode_and_missing_packets_fault() {
+    let (mut s, mut krc) = (session(), Krc::new());
+    let mut t = 0.0;
+    s.on_measurement(&krc.msr(), t);
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    for _ in 0..10 {
+        t += 1e-3;
+        s.on_measurement(&krc.msr(), t);
+    }
+    krc.power = 0;
+    t += 1e-3;
+    s.on_measurement(&krc.msr(), t);
+    assert!(matches!(s.fault(), Some(Fault::KrcLeftCommand { power: 0, .. })), "{:?}", s.fault());
+    // A fresh session: a gap of 5 sequence numbers while commanding.
+    let (mut s, mut krc) = (session(), Krc::new());
+    s.on_measurement(&krc.msr(), 0.0);
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    s.on_measurement(&krc.msr(), 0.001);
+    s.on_measurement(&krc.msr(), 0.002);
+    krc.seq = krc.seq.wrapping_add(5);
+    s.on_measurement(&krc.msr(), 0.008);
+    assert_eq!(s.fault(), Some(Fault::MissedPackets { missed: 5, allowed: 3 }));
+    assert_eq!(s.counters().missed, 5);
+}
