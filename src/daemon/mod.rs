@@ -2,7 +2,10 @@
 //! run on the real-time thread), independent of the transport so that it can be tested
 //! against the simulated KRC in process.
 
+mod config;
 mod session;
+
+pub use config::{ConfigError, ControllerSection, DaemonConfig, SafetySection, SessionSection};
 
 pub use session::{
     Counters, Fault, GravityCompensation, N, Request, Session, SessionConfig, State, krl,

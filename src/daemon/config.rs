@@ -1,0 +1,403 @@
+//! The daemon's configuration file (`config/lwrd.toml`): the controller and its model, the
+//! session's timings and the safety limits, validated before anything runs. The real-time
+//! thread (`[rt]`) and the FRI socket (`[fri]`) sections belong to [`crate::rt`].
+//!
+//! ```toml
+//! [controller]
+//! hierarchy = "hierarchy-lwr.toml"   # relative to this file
+//! law = "hierarchical"               # or "feedback-linearisation"
+//! gamma = true                       # the γ terms (hierarchical law)
+//! case = 1                           # 1: no external-force feedback, 2: estExtJntTrq fed back
+//! external_feedback = 1.0            # feedback linearisation's gain on τ_ext
+//! min_pivot = 0.0                    # opt-in damped fallback near singularities (0: off)
+//! velocity_cutoff_hz = 0.0           # low-pass of the velocity estimate (0: plain differences)
+//!
+//! [model]                            # optional: the robot's model with its payload;
+//! urdf = "../models/kuka_lwr4plus.urdf"   # default: the hierarchy file's model
+//! armature = 0.01
+//!
+//! [session]
+//! blend_time = 0.5                   # s, torque blended in at engage and out at stop
+//! gravity_compensation = "robot"     # the KRC adds gravity ("robot") or nobody ("none")
+//! strategy_index = 14                # KRL user-data indices of the handshake
+//! command_index = 15
+//!
+//! [safety]
+//! torque_limit_fraction = 0.9        # of the URDF effort, saturate
+//! torque_rate_limit = 10000.0        # N·m/s, saturate
+//! position_margin = 0.05             # rad to the URDF limits, fault
+//! velocity_limit_fraction = 1.0      # of the URDF velocity limit, fault
+//! task_error_bound = []              # per level (m or rad), fault; empty: none
+//! max_missed = 3                     # measurements missing in a row, fault
+//! min_quality = "ok"                 # unacceptable | bad | ok | perfect
+//! brake_time = 0.5                   # s of joint damping after a fault
+//! brake_damping = 5.0                # N·m·s/rad
+//! ```
+
+use super::session::{GravityCompensation, N, SessionConfig};
+use crate::control::{Controller, Hierarchy, HierarchyConfig, Law, VelocityEstimator};
+use crate::model::{Model, ModelConfig};
+use fri_protocol::Quality;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// What is wrong with a daemon configuration: the key and the value, or the underlying
+/// model/hierarchy error.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The file could not be read or parsed.
+    #[error("{path}: {message}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong (the parser's message names the key).
+        message: String,
+    },
+    /// A value out of range.
+    #[error("{key} = {value}: {reason}")]
+    Value {
+        /// The key, e.g. `safety.max_missed`.
+        key: String,
+        /// The value as given.
+        value: String,
+        /// What it must be.
+        reason: String,
+    },
+    /// The model.
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
+    /// The hierarchy.
+    #[error(transparent)]
+    Control(#[from] crate::control::ControlError),
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// `[controller]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSection {
+    /// The hierarchy file.
+    pub hierarchy: PathBuf,
+    /// `hierarchical` or `feedback-linearisation`.
+    #[serde(default = "default_law")]
+    pub law: String,
+    /// The γ terms.
+    #[serde(default = "yes")]
+    pub gamma: bool,
+    /// Case 1 or 2 of (33).
+    #[serde(default = "case_one")]
+    pub case: u8,
+    /// Feedback linearisation's gain on `τ_ext`.
+    #[serde(default = "one")]
+    pub external_feedback: f64,
+    /// Opt-in pivot floor of the decoupling (0: off).
+    #[serde(default)]
+    pub min_pivot: f64,
+    /// Low-pass cutoff of the velocity estimate [Hz] (0: none).
+    #[serde(default)]
+    pub velocity_cutoff_hz: f64,
+}
+
+fn default_law() -> String {
+    "hierarchical".into()
+}
+fn yes() -> bool {
+    true
+}
+fn case_one() -> u8 {
+    1
+}
+
+/// `[session]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SessionSection {
+    /// Blend time [s].
+    #[serde(default = "half")]
+    pub blend_time: f64,
+    /// Who compensates gravity.
+    #[serde(default = "robot")]
+    pub gravity_compensation: GravityCompensation,
+    /// KRL index of the strategy request.
+    #[serde(default = "fourteen")]
+    pub strategy_index: usize,
+    /// KRL index of the start/stop request.
+    #[serde(default = "fifteen")]
+    pub command_index: usize,
+}
+
+fn half() -> f64 {
+    0.5
+}
+fn robot() -> GravityCompensation {
+    GravityCompensation::Robot
+}
+fn fourteen() -> usize {
+    14
+}
+fn fifteen() -> usize {
+    15
+}
+
+impl Default for SessionSection {
+    fn default() -> Self {
+        Self {
+            blend_time: 0.5,
+            gravity_compensation: robot(),
+            strategy_index: 14,
+            command_index: 15,
+        }
+    }
+}
+
+/// `[safety]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetySection {
+    /// Torque limit as a fraction of the URDF effort.
+    #[serde(default = "point_nine")]
+    pub torque_limit_fraction: f64,
+    /// Torque-rate limit [N·m/s].
+    #[serde(default = "ten_thousand")]
+    pub torque_rate_limit: f64,
+    /// Margin to the position limits [rad].
+    #[serde(default = "five_cents")]
+    pub position_margin: f64,
+    /// Velocity limit as a fraction of the URDF velocity limit.
+    #[serde(default = "one")]
+    pub velocity_limit_fraction: f64,
+    /// Per level task-error bounds (m or rad); empty: none.
+    #[serde(default)]
+    pub task_error_bound: Vec<f64>,
+    /// Missing measurements in a row before a fault.
+    #[serde(default = "three")]
+    pub max_missed: u32,
+    /// Lowest quality to command with.
+    #[serde(default = "ok")]
+    pub min_quality: String,
+    /// Braking time [s].
+    #[serde(default = "half")]
+    pub brake_time: f64,
+    /// Braking damping [N·m·s/rad].
+    #[serde(default = "five")]
+    pub brake_damping: f64,
+}
+
+fn point_nine() -> f64 {
+    0.9
+}
+fn ten_thousand() -> f64 {
+    10_000.0
+}
+fn five_cents() -> f64 {
+    0.05
+}
+fn three() -> u32 {
+    3
+}
+fn ok() -> String {
+    "ok".into()
+}
+fn five() -> f64 {
+    5.0
+}
+
+impl Default for SafetySection {
+    fn default() -> Self {
+        toml::from_str("").expect("every safety key has a default")
+    }
+}
+
+/// The parts of `lwrd.toml` this module reads (other tables are read by their modules).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct DaemonConfig {
+    /// `[controller]`.
+    pub controller: ControllerSection,
+    /// `[model]` (optional).
+    #[serde(default)]
+    pub model: Option<ModelConfig>,
+    /// `[session]`.
+    #[serde(default)]
+    pub session: SessionSection,
+    /// `[safety]`.
+    #[serde(default)]
+    pub safety: SafetySection,
+    /// The file's folder, for relative paths.
+    #[serde(skip)]
+    pub dir: PathBuf,
+}
+
+fn value(key: &str, v: impl std::fmt::Debug, reason: &str) -> ConfigError {
+    ConfigError::Value { key: key.into(), value: format!("{v:?}"), reason: reason.into() }
+}
+
+impl DaemonConfig {
+    /// Reads `path` (other tables than these are ignored here).
+    ///
+    /// # Errors
+    /// [`ConfigError::File`] with the parser's message.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file = |message: String| ConfigError::File { path: path.to_owned(), message };
+        let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
+        let mut table: toml::Table =
+            toml::from_str(&text).map_err(|e| file(e.message().to_owned()))?;
+        table.retain(|k, _| matches!(k, "controller" | "model" | "session" | "safety"));
+        let mut config: Self = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| file(e.message().to_owned()))?;
+        config.dir = path.parent().unwrap_or(Path::new(".")).to_owned();
+        if let Some(m) = &mut config.model
+            && m.urdf.is_relative()
+        {
+            m.urdf = config.dir.join(&m.urdf);
+        }
+        Ok(config)
+    }
+
+    /// Builds the controller, the velocity estimator and the session from the file,
+    /// checking every value.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the key and value (or the model's / hierarchy's error).
+    pub fn build(&self) -> Result<(Model<N>, super::Session), ConfigError> {
+        let hierarchy_path = self.dir.join(&self.controller.hierarchy);
+        let hierarchy_config = HierarchyConfig::load(&hierarchy_path)?;
+        let model: Model<N> = match (&self.model, &hierarchy_config.model) {
+            (Some(m), _) => m.build()?,
+            (None, Some(path)) => ModelConfig::load(path)?.build()?,
+            (None, None) => {
+                return Err(value(
+                    "model",
+                    "<missing>",
+                    "give a [model] table or a hierarchy file that names its model",
+                ));
+            }
+        };
+        let hierarchy = Hierarchy::new(&hierarchy_config, &model)?;
+        let c = &self.controller;
+        let law = match (c.law.as_str(), c.case) {
+            ("hierarchical", 1 | 2) => {
+                Law::Hierarchical { gamma: c.gamma, compensate_external: c.case == 2 }
+            }
+            ("hierarchical", other) => return Err(value("controller.case", other, "use 1 or 2")),
+            ("feedback-linearisation", _) => {
+                Law::FeedbackLinearisation { external_feedback: c.external_feedback }
+            }
+            (other, _) => {
+                return Err(value(
+                    "controller.law",
+                    other,
+                    "use hierarchical or feedback-linearisation",
+                ));
+            }
+        };
+        if !(c.min_pivot.is_finite() && c.min_pivot >= 0.0) {
+            return Err(value("controller.min_pivot", c.min_pivot, "must be finite and ≥ 0"));
+        }
+        let cutoff = match c.velocity_cutoff_hz {
+            f if f == 0.0 => None,
+            f if f.is_finite() && f > 0.0 => Some(f),
+            f => {
+                return Err(value(
+                    "controller.velocity_cutoff_hz",
+                    f,
+                    "must be 0 (off) or a positive frequency",
+                ));
+            }
+        };
+        let velocity = VelocityEstimator::new(cutoff)?;
+        let mut controller = Controller::new(model.clone(), hierarchy, law);
+        controller.set_min_pivot(c.min_pivot);
+
+        let s = &self.session;
+        let f = &self.safety;
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(value(key, v, "must be finite and > 0"))
+            }
+        };
+        positive("session.blend_time", s.blend_time)?;
+        positive("safety.brake_time", f.brake_time)?;
+        positive("safety.brake_damping", f.brake_damping)?;
+        positive("safety.torque_rate_limit", f.torque_rate_limit)?;
+        for (key, v) in [
+            ("safety.torque_limit_fraction", f.torque_limit_fraction),
+            ("safety.velocity_limit_fraction", f.velocity_limit_fraction),
+        ] {
+            if !(v > 0.0 && v <= 1.0) {
+                return Err(value(key, v, "must be in (0, 1]"));
+            }
+        }
+        if !(f.position_margin.is_finite() && f.position_margin >= 0.0) {
+            return Err(value(
+                "safety.position_margin",
+                f.position_margin,
+                "must be finite and ≥ 0",
+            ));
+        }
+        for (key, i) in [
+            ("session.strategy_index", s.strategy_index),
+            ("session.command_index", s.command_index),
+        ] {
+            if i >= fri_protocol::USER_DATA_SIZE {
+                return Err(value(key, i, "KRL user-data indices run from 0 to 15"));
+            }
+        }
+        if s.strategy_index == s.command_index {
+            return Err(value(
+                "session.command_index",
+                s.command_index,
+                "must differ from session.strategy_index",
+            ));
+        }
+        let levels = controller.hierarchy().levels().len();
+        let mut bounds = [f64::INFINITY; N];
+        if !f.task_error_bound.is_empty() {
+            if f.task_error_bound.len() != levels {
+                return Err(value(
+                    "safety.task_error_bound",
+                    &f.task_error_bound,
+                    &format!("give one bound per level ({levels}) or none"),
+                ));
+            }
+            for (i, b) in f.task_error_bound.iter().enumerate() {
+                bounds[i] = positive("safety.task_error_bound", *b)?;
+            }
+        }
+        let min_quality = match f.min_quality.as_str() {
+            "unacceptable" => Quality::Unacceptable,
+            "bad" => Quality::Bad,
+            "ok" => Quality::Ok,
+            "perfect" => Quality::Perfect,
+            other => {
+                return Err(value(
+                    "safety.min_quality",
+                    other,
+                    "use unacceptable, bad, ok or perfect",
+                ));
+            }
+        };
+        let session = SessionConfig {
+            blend_time: s.blend_time,
+            brake_time: f.brake_time,
+            brake_damping: f.brake_damping,
+            torque_limit: model.effort_limits() * f.torque_limit_fraction,
+            torque_rate_limit: f.torque_rate_limit,
+            position_margin: f.position_margin,
+            velocity_limit: model.velocity_limits() * f.velocity_limit_fraction,
+            task_error_bound: bounds,
+            max_missed: f.max_missed,
+            min_quality,
+            gravity_compensation: s.gravity_compensation,
+            strategy_index: s.strategy_index,
+            command_index: s.command_index,
+        };
+        Ok((model, super::Session::new(session, controller, velocity)))
+    }
+}

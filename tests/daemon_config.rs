@@ -1,0 +1,83 @@
+//! The daemon's configuration: the shipped file builds a session; every bad value is refused
+//! with its key and value.
+
+mod common;
+
+use common::repo_path;
+use lwrd::daemon::DaemonConfig;
+use std::path::PathBuf;
+
+/// Writes `body` next to the shipped files (so relative paths resolve) and builds it.
+fn build(name: &str, body: &str) -> Result<(), String> {
+    let path: PathBuf =
+        repo_path("config").join(format!(".test-{name}-{}.toml", std::process::id()));
+    std::fs::write(&path, body).unwrap();
+    let result = DaemonConfig::load(&path)
+        .map_err(|e| e.to_string())
+        .and_then(|c| c.build().map(|_| ()).map_err(|e| e.to_string()));
+    std::fs::remove_file(&path).ok();
+    result
+}
+
+const BASE: &str = "[controller]\nhierarchy = \"hierarchy-lwr.toml\"\n";
+
+#[test]
+fn the_shipped_configuration_builds() {
+    let config = DaemonConfig::load(&repo_path("config/lwrd.toml")).unwrap();
+    let (model, session) = config.build().unwrap();
+    assert_eq!(model.name(), "kuka_lwr4plus");
+    assert_eq!(model.armature()[0], 0.01);
+    assert_eq!(session.state(), lwrd::daemon::State::Waiting);
+    // Without [model] the hierarchy's model is used; the other defaults fill in.
+    build("minimal", BASE).unwrap();
+}
+
+#[test]
+fn bad_values_are_refused_with_their_key() {
+    let cases = [
+        (
+            "law",
+            "law = \"pid\"",
+            "controller.law = \"pid\": use hierarchical or feedback-linearisation",
+        ),
+        ("case", "case = 3", "controller.case = 3: use 1 or 2"),
+        (
+            "cutoff",
+            "velocity_cutoff_hz = -5.0",
+            "controller.velocity_cutoff_hz = -5.0: must be 0 (off) or a positive frequency",
+        ),
+        ("pivot", "min_pivot = -1.0", "controller.min_pivot = -1.0: must be finite and ≥ 0"),
+    ];
+    for (name, line, message) in cases {
+        assert_eq!(build(name, &format!("{BASE}{line}\n")).unwrap_err(), message);
+    }
+    let safety = [
+        (
+            "fraction",
+            "torque_limit_fraction = 1.5",
+            "safety.torque_limit_fraction = 1.5: must be in (0, 1]",
+        ),
+        (
+            "bounds",
+            "task_error_bound = [0.1, 0.2]",
+            "safety.task_error_bound = [0.1, 0.2]: give one bound per level (3) or none",
+        ),
+        (
+            "quality",
+            "min_quality = \"great\"",
+            "safety.min_quality = \"great\": use unacceptable, bad, ok or perfect",
+        ),
+        ("brake", "brake_time = 0.0", "safety.brake_time = 0.0: must be finite and > 0"),
+    ];
+    for (name, line, message) in safety {
+        assert_eq!(build(name, &format!("{BASE}[safety]\n{line}\n")).unwrap_err(), message);
+    }
+    let err = build("index", &format!("{BASE}[session]\ncommand_index = 16\n")).unwrap_err();
+    assert_eq!(err, "session.command_index = 16: KRL user-data indices run from 0 to 15");
+    let err = build("same", &format!("{BASE}[session]\ncommand_index = 14\n")).unwrap_err();
+    assert_eq!(err, "session.command_index = 14: must differ from session.strategy_index");
+    let err = build("unknown", &format!("{BASE}[safety]\nmax_mised = 3\n")).unwrap_err();
+    assert!(err.contains("unknown field `max_mised`"), "{err}");
+    let err = build("hierarchy", "[controller]\nhierarchy = \"nothing.toml\"\n").unwrap_err();
+    assert!(err.starts_with("hierarchy = "), "{err}");
+}
