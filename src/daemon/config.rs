@@ -299,7 +299,7 @@ impl DaemonConfig {
             return Err(value("controller.min_pivot", c.min_pivot, "must be finite and ≥ 0"));
         }
         let cutoff = match c.velocity_cutoff_hz {
-            f if f == 0.0 => None,
+            0.0 => None,
             f if f.is_finite() && f > 0.0 => Some(f),
             f => {
                 return Err(value(
