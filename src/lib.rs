@@ -7,6 +7,7 @@
 //! - [`daemon`]: the FRI session state machine and cycle of the real-time daemon.
 //! - [`demo`]: `lwrd demo`, what runs so far, without hardware.
 //! - [`record`]: recording and PNG plots of time series (fonts embedded).
+//! - [`rt`]: the RT thread, the FRI socket, lock-free RT ↔ non-RT channels, timing stats, systemd.
 //!
 //! The FRI datagrams live in the workspace crate [`fri_protocol`].
 
@@ -16,6 +17,7 @@ pub mod demo;
 pub mod model;
 pub mod paper;
 pub mod record;
+pub mod rt;
 pub mod sim;
 
 pub use fri_protocol;

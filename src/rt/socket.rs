@@ -1,0 +1,533 @@
+//! The FRI UDP socket: bound to the configured address, with a receive timeout, DSCP and
+//! `SO_PRIORITY`, accepting packets only from the configured robot address.
+//!
+//! The RT loop blocks in [`FriSocket::recv`]: the robot's measurement datagrams clock it.
+//! The receive timeout only bounds how long it waits when they stop, so that it can look at
+//! its commands and report the silence; it is not a period.
+//!
+//! # Real-time
+//!
+//! [`FriSocket::recv`] and [`FriSocket::send_to`] are one system call each, allocate
+//! nothing and return `Copy` errors. `recv` blocks up to the receive timeout; `send_to`
+//! never blocks (`MSG_DONTWAIT`: a full send queue is [`SendError::WouldBlock`]).
+
+use super::{ConfigError, Errno};
+use serde::{Deserialize, Serialize};
+use socket2::{Domain, Protocol, SockAddr, Socket, Type};
+use std::fmt;
+use std::io::ErrorKind;
+use std::mem::MaybeUninit;
+use std::net::{IpAddr, Ipv4Addr, SocketAddr};
+use std::str::FromStr;
+use std::time::{Duration, Instant};
+
+/// The UDP port FRI 1.x uses on both sides.
+pub const FRI_PORT: u16 = 49938;
+/// Default receive timeout [ms]: five 1 ms FRI periods. Long enough that a packet a few
+/// periods late is not taken for silence, short enough that the loop notices a silent robot,
+/// a command or a stop request within a few milliseconds. For a slower FRI cycle set it to
+/// a few cycles. Linux rounds `SO_RCVTIMEO` up to the scheduler tick (1–4 ms).
+pub const DEFAULT_RECEIVE_TIMEOUT_MS: u64 = 5;
+/// Longest receive timeout accepted [ms].
+pub const MAX_RECEIVE_TIMEOUT_MS: u64 = 1000;
+/// Default DSCP of the datagrams sent: 46, Expedited Forwarding.
+pub const DEFAULT_DSCP: u8 = 46;
+
+/// Where the robot's packets come from: an IP address (any port) or an address and port.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize, Serialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum RobotAddr {
+    /// Any port of this address.
+    Ip(IpAddr),
+    /// Exactly this address and port.
+    Socket(SocketAddr),
+}
+
+impl RobotAddr {
+    /// The robot's IP address.
+    pub fn ip(&self) -> IpAddr {
+        match self {
+            Self::Ip(ip) => *ip,
+            Self::Socket(addr) => addr.ip(),
+        }
+    }
+
+    /// Whether a datagram from `from` is the robot's. IPv4-mapped IPv6 sources compare as
+    /// their IPv4 address.
+    ///
+    /// # Real-time
+    ///
+    /// Pure comparison.
+    pub fn accepts(&self, from: SocketAddr) -> bool {
+        let ip = from.ip().to_canonical();
+        match self {
+            Self::Ip(robot) => robot.to_canonical() == ip,
+            Self::Socket(robot) => robot.ip().to_canonical() == ip && robot.port() == from.port(),
+        }
+    }
+}
+
+impl FromStr for RobotAddr {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if let Ok(addr) = s.parse::<SocketAddr>() {
+            Ok(Self::Socket(addr))
+        } else if let Ok(ip) = s.parse::<IpAddr>() {
+            Ok(Self::Ip(ip))
+        } else {
+            Err(format!(
+                "fri.robot = {s:?}: must be an IP address (\"192.168.0.20\") or an address \
+                 and port (\"192.168.0.20:49938\", \"[fe80::1]:49938\")"
+            ))
+        }
+    }
+}
+
+impl TryFrom<String> for RobotAddr {
+    type Error = String;
+
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        s.parse()
+    }
+}
+
+impl From<RobotAddr> for String {
+    fn from(addr: RobotAddr) -> Self {
+        addr.to_string()
+    }
+}
+
+impl fmt::Display for RobotAddr {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Ip(ip) => write!(f, "{ip}"),
+            Self::Socket(addr) => write!(f, "{addr}"),
+        }
+    }
+}
+
+/// The `[fri]` section: the UDP socket the robot talks to.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FriSocketConfig {
+    /// Local address to bind. Default `0.0.0.0:49938`.
+    pub bind: SocketAddr,
+    /// Accept packets only from this address (IP, or IP and port). Default: absent, any
+    /// source is accepted (development, the simulated peer).
+    pub robot: Option<RobotAddr>,
+    /// How long one `recv` waits [ms], 1..=1000. Default 5.
+    pub receive_timeout_ms: u64,
+    /// DSCP of the datagrams sent, 0..=63 (`IP_TOS` = DSCP << 2; `IPV6_TCLASS` on IPv6).
+    /// Default 46 (Expedited Forwarding); 0 = best effort. A refusal is a warning.
+    pub dscp: Option<u8>,
+    /// `SO_PRIORITY` (Linux: the queueing priority on the host, 0..=6 without
+    /// `CAP_NET_ADMIN`). Default: absent, left as the DSCP implies. A refusal is a warning.
+    pub priority: Option<u32>,
+}
+
+impl Default for FriSocketConfig {
+    fn default() -> Self {
+        Self {
+            bind: SocketAddr::new(IpAddr::V4(Ipv4Addr::UNSPECIFIED), FRI_PORT),
+            robot: None,
+            receive_timeout_ms: DEFAULT_RECEIVE_TIMEOUT_MS,
+            dscp: Some(DEFAULT_DSCP),
+            priority: None,
+        }
+    }
+}
+
+impl FriSocketConfig {
+    /// The receive timeout.
+    pub fn receive_timeout(&self) -> Duration {
+        Duration::from_millis(self.receive_timeout_ms)
+    }
+
+    /// Checks every key.
+    ///
+    /// # Errors
+    ///
+    /// [`ConfigError::Invalid`] naming the first bad key and its value.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(1..=MAX_RECEIVE_TIMEOUT_MS).contains(&self.receive_timeout_ms) {
+            return Err(ConfigError::invalid(
+                "fri.receive_timeout_ms",
+                self.receive_timeout_ms,
+                format!("must be in 1..={MAX_RECEIVE_TIMEOUT_MS} [ms]"),
+            ));
+        }
+        if let Some(dscp) = self.dscp
+            && dscp > 63
+        {
+            return Err(ConfigError::invalid(
+                "fri.dscp",
+                dscp,
+                "must be in 0..=63 (a 6-bit DSCP; 46 = EF)",
+            ));
+        }
+        if let Some(robot) = self.robot {
+            let ip = robot.ip();
+            if self.bind.is_ipv4() && ip.to_canonical().is_ipv6() {
+                return Err(ConfigError::invalid(
+                    "fri.robot",
+                    robot,
+                    format!(
+                        "an IPv6 robot address can never reach the IPv4 socket fri.bind = {}",
+                        self.bind
+                    ),
+                ));
+            }
+            if ip.is_unspecified() {
+                return Err(ConfigError::invalid(
+                    "fri.robot",
+                    robot,
+                    "must be the robot's address, not the unspecified address (leave \
+                     fri.robot out to accept any source)",
+                ));
+            }
+            if let RobotAddr::Socket(addr) = robot
+                && addr.port() == 0
+            {
+                return Err(ConfigError::invalid(
+                    "fri.robot",
+                    robot,
+                    "port 0 never sends: give the robot's port or only its address",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the socket setup obtained.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct SocketReport {
+    /// The bound address (the real port when `fri.bind` had port 0).
+    pub local: SocketAddr,
+    /// The receive timeout read back [ms] (rounded down).
+    pub receive_timeout_ms: u64,
+    /// The DSCP read back from `IP_TOS` / `IPV6_TCLASS`, if it could be read.
+    pub dscp: Option<u8>,
+    /// `SO_PRIORITY` read back (Linux), if it could be read.
+    pub priority: Option<u32>,
+    /// Packets accepted only from here; `None` = any source.
+    pub robot: Option<RobotAddr>,
+    /// DSCP and priority settings that were refused.
+    pub warnings: Vec<String>,
+}
+
+impl fmt::Display for SocketReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "FRI socket {}: receive timeout {} ms", self.local, self.receive_timeout_ms)?;
+        match self.dscp {
+            Some(dscp) => write!(f, ", DSCP {dscp}")?,
+            None => write!(f, ", DSCP unknown")?,
+        }
+        if let Some(priority) = self.priority {
+            write!(f, ", SO_PRIORITY {priority}")?;
+        }
+        match self.robot {
+            Some(robot) => write!(f, ", accepting only {robot}")?,
+            None => write!(f, ", accepting ANY source (fri.robot unset)")?,
+        }
+        for warning in &self.warnings {
+            write!(f, "\nWARNING: {warning}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Setting the socket up failed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SocketError {
+    /// The `[fri]` section is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// `socket(2)` failed.
+    #[error("creating the UDP socket for {bind} failed: {errno}")]
+    Create {
+        /// The address it was for.
+        bind: SocketAddr,
+        /// What the OS answered.
+        errno: Errno,
+    },
+    /// `bind(2)` failed (address in use, not local, port below 1024 without the right).
+    #[error("binding the FRI socket to fri.bind = {bind} failed: {errno}")]
+    Bind {
+        /// The address.
+        bind: SocketAddr,
+        /// What the OS answered.
+        errno: Errno,
+    },
+    /// A socket option the loop relies on could not be set.
+    #[error("setting {option} on the FRI socket failed: {errno}")]
+    Option {
+        /// The option, e.g. `SO_RCVTIMEO`.
+        option: &'static str,
+        /// What the OS answered.
+        errno: Errno,
+    },
+}
+
+/// A datagram received from the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Received {
+    /// Its length [bytes]; the first `len` bytes of the buffer hold it.
+    pub len: usize,
+    /// Where it came from (answer there).
+    pub from: SocketAddr,
+    /// When `recv` returned it (monotonic clock; the packet-in time of the cycle).
+    pub at: Instant,
+}
+
+/// Why [`FriSocket::recv`] returned no datagram. `Copy`, displayed without allocating.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecvError {
+    /// Nothing arrived within the receive timeout.
+    #[error("no datagram within the receive timeout")]
+    Timeout,
+    /// A datagram from a source other than the robot; dropped and counted.
+    #[error("datagram from {from}, which is not the robot: dropped")]
+    Foreign {
+        /// Its source.
+        from: SocketAddr,
+    },
+    /// A datagram longer than the buffer; dropped and counted.
+    #[error(
+        "datagram of {len} bytes from {from} is longer than the {capacity}-byte buffer: dropped"
+    )]
+    Truncated {
+        /// Its real length [bytes].
+        len: usize,
+        /// The buffer's length [bytes].
+        capacity: usize,
+        /// Its source.
+        from: SocketAddr,
+    },
+    /// Interrupted by a signal (the RT thread blocks them; another thread's mask may not).
+    #[error("recv interrupted by a signal")]
+    Interrupted,
+    /// Any other error of `recvfrom(2)`.
+    #[error("recvfrom failed: {errno}")]
+    Io {
+        /// What the OS answered.
+        errno: Errno,
+    },
+}
+
+/// Why [`FriSocket::send_to`] did not send. `Copy`, displayed without allocating.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SendError {
+    /// The socket's send queue is full (the datagram was not sent; the call did not wait).
+    #[error("send queue full: datagram to {to} not sent")]
+    WouldBlock {
+        /// The destination.
+        to: SocketAddr,
+    },
+    /// The kernel took only part of the datagram.
+    #[error("only {sent} of {len} bytes sent to {to}")]
+    Partial {
+        /// Bytes sent.
+        sent: usize,
+        /// Bytes given.
+        len: usize,
+        /// The destination.
+        to: SocketAddr,
+    },
+    /// Any other error of `sendto(2)`.
+    #[error("sendto {to} failed: {errno}")]
+    Io {
+        /// The destination.
+        to: SocketAddr,
+        /// What the OS answered.
+        errno: Errno,
+    },
+}
+
+/// The FRI socket. Owned by the RT thread.
+#[derive(Debug)]
+pub struct FriSocket {
+    socket: Socket,
+    robot: Option<RobotAddr>,
+    report: SocketReport,
+    foreign: u64,
+    truncated: u64,
+}
+
+#[cfg(target_os = "linux")]
+const RECV_FLAGS: libc::c_int = libc::MSG_TRUNC;
+#[cfg(not(target_os = "linux"))]
+const RECV_FLAGS: libc::c_int = 0;
+
+impl FriSocket {
+    /// Creates the UDP socket, binds it, sets the receive timeout, then DSCP and
+    /// `SO_PRIORITY` (refusals of those two are warnings in the report), and reads them back.
+    ///
+    /// # Errors
+    ///
+    /// [`SocketError::Config`] for an invalid `config`; [`SocketError::Create`],
+    /// [`SocketError::Bind`], [`SocketError::Option`] (receive timeout) from the OS.
+    pub fn bind(config: &FriSocketConfig) -> Result<Self, SocketError> {
+        config.validate()?;
+        let bind = config.bind;
+        let socket = Socket::new(Domain::for_address(bind), Type::DGRAM, Some(Protocol::UDP))
+            .map_err(|e| SocketError::Create { bind, errno: Errno::of(&e) })?;
+        socket
+            .bind(&SockAddr::from(bind))
+            .map_err(|e| SocketError::Bind { bind, errno: Errno::of(&e) })?;
+        socket
+            .set_read_timeout(Some(config.receive_timeout()))
+            .map_err(|e| SocketError::Option { option: "SO_RCVTIMEO", errno: Errno::of(&e) })?;
+
+        let mut warnings = Vec::new();
+        if let Some(dscp) = config.dscp {
+            let tos = u32::from(dscp) << 2;
+            let (option, result) = if bind.is_ipv4() {
+                ("IP_TOS", socket.set_tos_v4(tos))
+            } else {
+                ("IPV6_TCLASS", socket.set_tclass_v6(tos))
+            };
+            if let Err(e) = result {
+                warnings.push(format!(
+                    "fri.dscp = {dscp}: setting {option} = {tos:#04x} refused: {}; the answers \
+                     go out best effort",
+                    Errno::of(&e)
+                ));
+            }
+        }
+        #[cfg(target_os = "linux")]
+        if let Some(priority) = config.priority
+            && let Err(e) = socket.set_priority(priority)
+        {
+            warnings.push(format!(
+                "fri.priority = {priority}: setting SO_PRIORITY refused: {} (values above 6 \
+                 need CAP_NET_ADMIN)",
+                Errno::of(&e)
+            ));
+        }
+        #[cfg(not(target_os = "linux"))]
+        if let Some(priority) = config.priority {
+            warnings.push(format!("fri.priority = {priority}: SO_PRIORITY exists only on Linux"));
+        }
+
+        let tos = if bind.is_ipv4() { socket.tos_v4() } else { socket.tclass_v6() };
+        let dscp = tos.ok().map(|tos| (tos >> 2) as u8);
+        #[cfg(target_os = "linux")]
+        let priority = socket.priority().ok();
+        #[cfg(not(target_os = "linux"))]
+        let priority = None;
+        let local = socket
+            .local_addr()
+            .ok()
+            .and_then(|a| a.as_socket())
+            .ok_or(SocketError::Option { option: "getsockname", errno: Errno(libc::EINVAL) })?;
+        let receive_timeout_ms = socket
+            .read_timeout()
+            .ok()
+            .flatten()
+            .map_or(config.receive_timeout_ms, |t| t.as_millis() as u64);
+        let report = SocketReport {
+            local,
+            receive_timeout_ms,
+            dscp,
+            priority,
+            robot: config.robot,
+            warnings,
+        };
+        Ok(Self { socket, robot: config.robot, report, foreign: 0, truncated: 0 })
+    }
+
+    /// What the setup obtained.
+    pub fn report(&self) -> &SocketReport {
+        &self.report
+    }
+
+    /// The bound address (with the real port when bound to port 0).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.report.local
+    }
+
+    /// Packets accepted only from here; `None` = any.
+    pub fn robot(&self) -> Option<RobotAddr> {
+        self.robot
+    }
+
+    /// Datagrams dropped because they came from elsewhere than the robot.
+    pub fn foreign_count(&self) -> u64 {
+        self.foreign
+    }
+
+    /// Datagrams dropped because they were longer than the buffer.
+    pub fn truncated_count(&self) -> u64 {
+        self.truncated
+    }
+
+    /// Waits up to the receive timeout for one datagram from the robot and copies it to the
+    /// start of `buf`. Give a buffer longer than the longest valid datagram, so that a
+    /// longer one is detected ([`RecvError::Truncated`]) rather than cut.
+    ///
+    /// # Errors
+    ///
+    /// [`RecvError::Timeout`]; [`RecvError::Foreign`] (from another source: dropped,
+    /// counted, its bytes are not for the caller even though the buffer was overwritten);
+    /// [`RecvError::Truncated`]; [`RecvError::Interrupted`]; [`RecvError::Io`].
+    ///
+    /// # Real-time
+    ///
+    /// One `recvfrom(2)`, blocking up to the receive timeout; no allocation, no lock.
+    pub fn recv(&mut self, buf: &mut [u8]) -> Result<Received, RecvError> {
+        let capacity = buf.len();
+        // SAFETY: `Socket::recv_from_with_flags` never writes uninitialised bytes into the
+        // buffer (socket2's documented guarantee), so viewing the initialised `buf` as
+        // `MaybeUninit<u8>` for the call cannot de-initialise it.
+        let uninit = unsafe { &mut *(buf as *mut [u8] as *mut [MaybeUninit<u8>]) };
+        match self.socket.recv_from_with_flags(uninit, RECV_FLAGS) {
+            Ok((len, addr)) => {
+                let at = Instant::now();
+                let Some(from) = addr.as_socket() else {
+                    return Err(RecvError::Io { errno: Errno(libc::EAFNOSUPPORT) });
+                };
+                if let Some(robot) = self.robot
+                    && !robot.accepts(from)
+                {
+                    self.foreign += 1;
+                    return Err(RecvError::Foreign { from });
+                }
+                if len > capacity {
+                    self.truncated += 1;
+                    return Err(RecvError::Truncated { len, capacity, from });
+                }
+                Ok(Received { len, from, at })
+            }
+            Err(e) => Err(match e.kind() {
+                ErrorKind::WouldBlock | ErrorKind::TimedOut => RecvError::Timeout,
+                ErrorKind::Interrupted => RecvError::Interrupted,
+                _ => RecvError::Io { errno: Errno::of(&e) },
+            }),
+        }
+    }
+
+    /// Sends one datagram to `to` (the source of the measurement being answered) without
+    /// waiting.
+    ///
+    /// # Errors
+    ///
+    /// [`SendError::WouldBlock`] when the send queue is full; [`SendError::Partial`];
+    /// [`SendError::Io`].
+    ///
+    /// # Real-time
+    ///
+    /// One `sendto(2)` with `MSG_DONTWAIT`; no allocation, no lock, never blocks.
+    pub fn send_to(&self, bytes: &[u8], to: SocketAddr) -> Result<(), SendError> {
+        match self.socket.send_to_with_flags(bytes, &SockAddr::from(to), libc::MSG_DONTWAIT) {
+            Ok(sent) if sent == bytes.len() => Ok(()),
+            Ok(sent) => Err(SendError::Partial { sent, len: bytes.len(), to }),
+            Err(e) if e.kind() == ErrorKind::WouldBlock => Err(SendError::WouldBlock { to }),
+            Err(e) => Err(SendError::Io { to, errno: Errno::of(&e) }),
+        }
+    }
+}
