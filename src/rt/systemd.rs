@@ -120,8 +120,10 @@ pub enum WatchdogTick {
 #[derive(Debug, Clone)]
 pub struct Watchdog {
     interval: Duration,
+    /// When the last ping went out, and the counter then.
     last_ping: Option<(Instant, u64)>,
-    last_advance: Option<Instant>,
+    /// The counter at the last tick, and when it last changed.
+    last_seen: Option<(u64, Instant)>,
     pings: u64,
 }
 
@@ -133,7 +135,7 @@ impl Watchdog {
 
     /// A watchdog for `interval` (systemd's `WatchdogSec=`).
     pub fn new(interval: Duration) -> Self {
-        Self { interval, last_ping: None, last_advance: None, pings: 0 }
+        Self { interval, last_ping: None, last_seen: None, pings: 0 }
     }
 
     /// systemd's interval.
@@ -159,18 +161,19 @@ impl Watchdog {
     ///
     /// [`SystemdError::Notify`] when `NOTIFY_SOCKET` is set but cannot be written.
     pub fn tick(&mut self, counter: u64, now: Instant) -> Result<WatchdogTick, SystemdError> {
-        let Some((at, seen)) = self.last_ping else {
+        let changed_at = match self.last_seen {
+            Some((seen, at)) if seen == counter => at,
+            _ => now,
+        };
+        self.last_seen = Some((counter, changed_at));
+        let Some((pinged_at, counter_then)) = self.last_ping else {
             return self.ping(counter, now);
         };
-        if counter != seen {
-            self.last_advance.get_or_insert(now);
-        }
-        if now.saturating_duration_since(at) < self.ping_period() {
+        if now.saturating_duration_since(pinged_at) < self.ping_period() {
             return Ok(WatchdogTick::NotDue);
         }
-        if counter == seen {
-            let since = now.saturating_duration_since(self.last_advance.unwrap_or(at));
-            return Ok(WatchdogTick::Stalled { since });
+        if counter == counter_then {
+            return Ok(WatchdogTick::Stalled { since: now.saturating_duration_since(changed_at) });
         }
         self.ping(counter, now)
     }
@@ -178,7 +181,6 @@ impl Watchdog {
     fn ping(&mut self, counter: u64, now: Instant) -> Result<WatchdogTick, SystemdError> {
         notify_watchdog()?;
         self.last_ping = Some((now, counter));
-        self.last_advance = Some(now);
         self.pings += 1;
         Ok(WatchdogTick::Pinged)
     }
