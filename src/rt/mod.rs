@@ -42,6 +42,54 @@
 //! Setup ([`spawn`], [`FriSocket::bind`], [`rt_channels`]) allocates and runs before the
 //! loop. `tracing` and `println!` belong to the non-RT side only.
 //!
+//! # Example
+//!
+//! The wiring, with a loop that only counts its iterations (on loopback; a real loop
+//! decodes, controls, encodes and answers `packet.from`):
+//!
+//! ```
+//! use lwrd::rt::{self, FriSocket, FriSocketConfig, QueueConfig, RecvError, RtConfig, Watchdog};
+//! use std::time::Instant;
+//!
+//! #[derive(Debug, Clone, Copy)]
+//! enum Cmd { Quit }
+//! #[derive(Debug, Clone, Copy)]
+//! struct Status { iterations: u64 }
+//!
+//! let fri = FriSocketConfig { bind: "127.0.0.1:0".parse()?, ..FriSocketConfig::default() };
+//! let mut socket = FriSocket::bind(&fri)?;
+//! println!("{}", socket.report());
+//! let (mut rt_end, mut host) = rt::rt_channels::<Cmd, Status, u64, Vec<f64>>(
+//!     &QueueConfig::default(),
+//!     &Status { iterations: 0 },
+//! )?;
+//! let thread = rt::spawn("lwrd-rt", &RtConfig::default(), move || {
+//!     let mut buf = [0u8; 2048];
+//!     let mut iterations = 0;
+//!     loop {
+//!         match socket.recv(&mut buf) {
+//!             Ok(_packet) => { /* decode, control, encode, send_to(.., packet.from) */ }
+//!             Err(RecvError::Timeout) => { /* the robot is silent */ }
+//!             Err(_) => { /* count it */ }
+//!         }
+//!         iterations += 1;
+//!         rt_end.publish_status(&Status { iterations });
+//!         if let Some(Cmd::Quit) = rt_end.pop_command() {
+//!             return iterations;
+//!         }
+//!     }
+//! })?;
+//! println!("{}", thread.report()); // the warnings, loudly
+//! rt::notify_ready()?; // no-op outside systemd
+//! let mut watchdog = Watchdog::from_env(); // None outside systemd
+//! if let Some(dog) = watchdog.as_mut() {
+//!     dog.tick(host.status().iterations, Instant::now())?;
+//! }
+//! host.push_command(Cmd::Quit)?;
+//! assert!(thread.join().unwrap() >= 1);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! # Configuration
 //!
 //! ```toml
