@@ -149,7 +149,10 @@ fn without_lock_memory_nothing_is_locked_and_nothing_is_warned() {
 #[test]
 fn a_panicking_body_is_reported_by_join() {
     let config = RtConfig { lock_memory: false, ..RtConfig::default() };
-    let rt = spawn("lwrd-rt-panic", &config, || -> u32 { panic!("body panics") }).unwrap();
+    let rt = spawn("lwrd-rt-panic", &config, || -> u32 {
+        panic!("a deliberate panic: this test expects it")
+    })
+    .unwrap();
     assert!(rt.join().is_err());
 }
 

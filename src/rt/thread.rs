@@ -200,6 +200,10 @@ pub struct RtReport {
     pub stack_prefaulted: usize,
     /// The asynchronous signals are blocked on the thread.
     pub signals_blocked: bool,
+    /// The kernel is a PREEMPT_RT one (`/sys/kernel/realtime` is 1, or the version string
+    /// says `PREEMPT_RT`). Information only: SCHED_FIFO works on any kernel, with worse
+    /// worst-case latency on a non-RT one.
+    pub preempt_rt: bool,
     /// One line per refusal tolerated because `rt.require_rt = false`. Print them loudly.
     pub warnings: Vec<String>,
 }
@@ -214,17 +218,20 @@ impl RtReport {
 
 impl fmt::Display for RtReport {
     /// One line, e.g. `rt thread "lwrd-rt": SCHED_FIFO priority 80, cpus [1], memory
-    /// locked, 524288 B stack prefaulted`, then one `WARNING:` line per warning.
+    /// locked, 524288 B stack prefaulted, PREEMPT_RT kernel`, then one `WARNING:` line per
+    /// warning.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "rt thread {:?}: {} priority {}, cpus {:?}, memory {}, {} B stack prefaulted",
+            "rt thread {:?}: {} priority {}, cpus {:?}, memory {}, {} B stack prefaulted, {} \
+             kernel",
             self.thread,
             self.policy,
             self.priority,
             self.affinity,
             if self.memory_locked { "locked" } else { "NOT locked" },
             self.stack_prefaulted,
+            if self.preempt_rt { "PREEMPT_RT" } else { "non-PREEMPT_RT" },
         )?;
         for warning in &self.warnings {
             write!(f, "\nWARNING: {warning}")?;
@@ -477,8 +484,18 @@ pub fn configure_current_thread(config: &RtConfig) -> Result<RtReport, RtError> 
         memory_locked,
         stack_prefaulted,
         signals_blocked,
+        preempt_rt: kernel_is_preempt_rt(),
         warnings,
     })
+}
+
+/// `/sys/kernel/realtime` is 1, or the kernel version string names PREEMPT_RT (some RT
+/// kernels lack the sysfs file).
+fn kernel_is_preempt_rt() -> bool {
+    let sysfs = std::fs::read_to_string("/sys/kernel/realtime").is_ok_and(|s| s.trim() == "1");
+    sysfs
+        || std::fs::read_to_string("/proc/sys/kernel/version")
+            .is_ok_and(|v| v.contains("PREEMPT_RT"))
 }
 
 fn last_errno() -> Errno {
