@@ -27,6 +27,17 @@ enum Command {
         #[arg(long, default_value = "config/model-lwr.toml")]
         config: PathBuf,
     },
+    /// Run the simulated KRC: an emulated KRC2lr with FRI that sends measurement datagrams
+    /// to the remote over UDP, takes its commands, runs the KRL handshake and the
+    /// controller's checks, and moves a simulated LWR. Settings in brackets are the keys of
+    /// the configuration file that the flag overrides.
+    SimPeer {
+        /// The configuration file.
+        #[arg(long, default_value = "config/sim.toml")]
+        config: PathBuf,
+        #[command(flatten)]
+        overrides: lwrd::sim::peer::Overrides,
+    },
     /// Inspect and evaluate robot models.
     Model {
         #[command(subcommand)]
@@ -436,6 +447,9 @@ fn paper(
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { config } => lwrd::demo::run(&ModelConfig::load(&config)?),
+        Command::SimPeer { config, overrides } => {
+            lwrd::sim::peer::main(&config, &overrides).map(|_| ()).map_err(Into::into)
+        }
         Command::Model { command: ModelCommand::Info { urdf, source, json } } => {
             dispatch(&source.config(urdf)?, Info { json })
         }

@@ -11,6 +11,14 @@
 //!   window; they make `τ_ext`.
 //! - [`Sensor`]: `msrJntPos` as the robot gives it — `f32` positions, optionally with
 //!   Gaussian noise (seeded, reproducible) and quantisation — or the exact positions.
+//! - [`Krc`] ([`krc`]): the KUKA KRC2lr with FRI as the remote sees it, without I/O: the
+//!   measurement datagrams, the interface statistics and quality, a virtual KRL program with
+//!   the FRI-Library handshake, the control strategies and laws, the controller's checks and
+//!   its reactions, the drives. Deterministic.
+//! - [`FaultInjector`] ([`faults`]): loss, bursts, delay, duplication, reordering,
+//!   corruption and network cuts on the datagram streams, seeded.
+//! - [`peer`]: `lwrd sim-peer`, the emulator behind a UDP socket with a real-time or a
+//!   lockstep clock, configured by `config/sim.toml`.
 //!
 //! The velocity estimate the daemon computes from these measurements is
 //! [`crate::control::VelocityEstimator`].
@@ -35,12 +43,17 @@
 //! [`Sensor::measure`] do not allocate, lock or make system calls, so the simulation can run
 //! inside the daemon's cycle in place of the robot.
 
+pub mod faults;
 mod friction;
+pub mod krc;
 mod load;
+pub mod peer;
 mod plant;
 mod sensor;
 
+pub use faults::FaultInjector;
 pub use friction::{DEFAULT_COULOMB_VELOCITY, Friction};
+pub use krc::Krc;
 pub use load::{Load, ScheduledLoad};
 pub use plant::{DEFAULT_SUBSTEPS, Plant};
 pub use sensor::{Sensor, SensorConfig};

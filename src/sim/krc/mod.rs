@@ -1,0 +1,1494 @@
+//! The KRC emulator: a KUKA KRC2lr with the FRI 1.x technology package as the remote sees
+//! it, without any I/O. [`Krc`] owns the plant (the true robot), the controller's own model
+//! (`g_KRC`, `M`, `J`, frames), the interface statistics and quality, a virtual KRL program,
+//! the checks, the control strategy and the drives. The transport ([`crate::sim::peer`])
+//! calls it once per FRI cycle:
+//!
+//! 1. [`Krc::measurement`] at the start of the cycle: the 916-byte measurement datagram for
+//!    the current state (`None` while the interface is silent: after a restart, after
+//!    `friClose`);
+//! 2. [`Krc::receive`] for every datagram that arrives during the cycle, with its latency
+//!    (seconds since the measurement was sent). Only the first valid answer acts: a
+//!    decode error, a `reflSeqCount` of an older measurement, a duplicate or an answer
+//!    later than the period is counted ([`KrcCounters`]) and ignored;
+//! 3. [`Krc::finish_cycle`] at the deadline: answered or missed into the statistics, the
+//!    quality, the checks, the KRL program, then the plant integrated over one period with
+//!    the controller's motor torque.
+//!
+//! Everything is deterministic: the same calls give the same datagrams, bit for bit. What
+//! happened (state, quality, strategy, flags, power, brakes, checks, decode errors) goes to
+//! an event queue ([`Krc::drain_events`]) that the transport logs.
+//!
+//! # The KRL handshake
+//!
+//! There is no start command in FRI: the KRL program calls `friStart`. The virtual KRL
+//! program follows the Stanford FRI-Library convention (`fri-protocol.md` §2.7); the
+//! indices are configurable ([`HandshakeConfig`], 0-based; KRL index = index + 1):
+//!
+//! | direction | field (default) | values |
+//! |---|---|---|
+//! | remote → KRL | `cmd.krl.intData[14]` | requested strategy: 10 joint position, 30 joint impedance, 0 none |
+//! | remote → KRL | `cmd.krl.intData[15]` | request: 10 `friStart`, 20 `friStop`, 30 `friClose` |
+//! | KRL → remote | `msr.krl.intData[15]` | status: 10 after `friOpen`/`friStop` (MON, ready), 20 after `friStart` (CMD), 30 after `friClose` |
+//! | KRL → remote | `msr.krl.intData[14]` | error code of the last check that fired ([`Check::code`]), 0 none; cleared by the next `friStart` |
+//!
+//! - At start (and after a restart) the program calls `friOpen(period)`: state MON, status
+//!   10, the configured strategy (`robot.control` 1 or 3), the robot held where it stands.
+//! - A strategy request different from the active one is carried out in MON only; in CMD
+//!   (or for a number other than 10 and 30; Cartesian impedance, 20, is not emulated) it is
+//!   refused and reported (check 8).
+//! - `friStart` (request 10 in MON) waits until the quality has been at least
+//!   `start_quality` (default PERFECT) for `start_cycles` (default 100) consecutive cycles,
+//!   the drives' brakes are released, `addJntTrq` is near zero (check 4) and the position
+//!   is mirrored (check 3); then CMD, status 20, and the command flags of that answer are
+//!   latched. After a fall-back to MON the request must first be withdrawn (any other
+//!   value) before a new `friStart` is accepted (`rearm_after_fallback`).
+//! - `friStop` (20 in CMD): MON, status 10, the robot held at the last commanded position.
+//! - `friClose` (30): state OFF, status 30; `close_cycles` datagrams with state OFF, then
+//!   silence: the peer ends (`on_close = "exit"`) or the program starts over after
+//!   `reopen_ms` (`"reopen"`).
+//!
+//! # The control laws
+//!
+//! The controller runs its joint controller `servo_ticks_per_ms` times per millisecond (the
+//! real rate is not published; default 4), each tick one RK4 step of the plant with the
+//! torque held; a command's `jntPos` is interpolated linearly over the period from the
+//! previous one. `g_KRC(q)` and `M(q)` come from the controller's model, evaluated at the
+//! true `q`; the normalised damping is `D_jj = 2 d_j √(k_j M_jj(q))` (so `k = 0` means no
+//! damping whatever `d`), and `D(d) = −D q̇`.
+//!
+//! - **MON, and CMD before the first command** (and after a fall-back): the KRL's default
+//!   joint impedance ([`KrcConfig::monitor`], default `k = 1000 N·m/rad`, `d = 0.7`) holds
+//!   the setpoint `cmdJntPos + cmdJntPosFriOffset`: `τ = k (q_set − q) + D(d) + g_KRC(q)`.
+//! - **Strategy 10 in CMD**: a stiff position loop with [`KrcConfig::position`] (default
+//!   `k = 3000 N·m/rad`, `d = 0.7`) to `q_FRI = jntPos`, its damping on the velocity error:
+//!   `τ = k (q_FRI − q) + D (q̇_FRI − q̇) + g_KRC(q)`, `q̇_FRI` the interpolated command's.
+//! - **Strategy 30 in CMD**: `τ = k (q_FRI − q) + D(d) + τ_FRI + g_KRC(q)` with
+//!   `q_FRI = jntPos`, `k = jntStiffness`, `d = jntDamping`, `τ_FRI = addJntTrq`; a field
+//!   whose flag is not set keeps the default (position: the setpoint; `k`, `d`: the
+//!   monitor-mode values; torque: 0). `k = 0, d = 0, τ_FRI = 0` is the KRC's gravity
+//!   compensation.
+//! - The motor torque saturates at the URDF effort limits.
+//! - **Held** (brakes, drives off, state OFF): the plant's velocities are set to zero and
+//!   its position kept; the setpoint becomes the held position.
+//! - A missing command in CMD is bridged by holding the last one (`bridge_cycles` in a row,
+//!   then check 7).
+//!
+//! # What is reported
+//!
+//! - `msrJntPos`: the plant's `q` through the [`Sensor`] (f32, optional noise and
+//!   quantisation); `cmdJntPos`: the KRL program's pose (where it called `friOpen`);
+//!   `cmdJntPosFriOffset`: setpoint − `cmdJntPos`.
+//! - `msrCartPos` / `cmdCartPos`: the controller model's `tcp` frame at `q` / at
+//!   `cmdJntPos`, in `base`; `cmdCartPosFriOffset`: the transform from `cmdCartPos` to the
+//!   frame at the setpoint (identity without offset) — the real semantics are not
+//!   published.
+//! - `msrJntTrq`: the motor torque of the last servo tick (while held: the torque the
+//!   brakes hold, `g(q) − τ_ext`); `gravity`: `g_KRC(q)`; `massMatrix`, `jacobian` (rows
+//!   x y z rz ry rx, base axes, at the tcp): the controller's model.
+//! - `estExtJntTrq = (1 + relative_error) τ_ext + bias` with `τ_ext` the plant's true
+//!   external torque (positive when it pushes a joint the positive way); `estExtTcpFT`
+//!   (Fx Fy Fz Tz Ty Tx, base axes, at the tcp) = `(J Jᵀ)⁻¹ J estExtJntTrq`, the wrench
+//!   that explains the estimate in the least-squares sense (exact for loads at the tcp).
+//! - `power` 0x7F with the drives on, 0 off; `temperature`: first-order heating by `τ²`.
+//! - `intf`: the period as both sample times, `safetyLimits` = the `friStart` factor, the
+//!   statistics of [`StatsWindow`], `timestamp` = simulated time (cycles × period).
+//!
+//! # The checks
+//!
+//! Each has a [`Reaction`] (`off`, `report`, `mon`, `brakes`) and its limits in
+//! [`ChecksConfig`]; a check fires once when its condition starts to hold (an event with
+//! the numbers, its code in the error field) and again only after it stopped holding.
+//!
+//! | code | check | when | default |
+//! |---:|---|---|---|
+//! | 1 | quality | quality below `min` (default BAD) in CMD | mon |
+//! | 2 | flags changed | `cmdFlags` differ from those latched at `friStart`, in CMD | brakes |
+//! | 3 | not mirrored | `jntPos` (flag set) more than `tolerance` from `cmdJntPos + offset`, in MON or with the drives off | brakes |
+//! | 4 | torque not initialised | `|addJntTrq| > limit` (flag set) at `friStart` | mon (start refused) |
+//! | 5 | speed limit | `|Δ jntPos| / period` or the measured speed above `velocity_factor × safety × limit`, or `|jntPos − msrJntPos| > max_deviation`, in CMD | brakes |
+//! | 6 | torque limit | `|addJntTrq| > max_add_jnt_trq` or motor torque above `effort_factor × effort`, in CMD | brakes |
+//! | 7 | command missing | more than `bridge_cycles` answers missing in a row, in CMD | brakes |
+//! | 8 | strategy refused | a strategy request in CMD or not 10/30 | report |
+//! | 9 | invalid command | non-finite values, or stiffness/damping outside the limits | brakes |
+//!
+//! `mon` in CMD falls back to MON (robot stopped where it is); `brakes` also applies the
+//! brakes until the interface is in MON and the remote mirrors again.
+//!
+//! # Real-time
+//!
+//! Building a [`Krc`] allocates; the per-cycle calls allocate only when an event is
+//! queued (drain the queue every cycle). The whole emulator runs far faster than real time
+//! (a 1 ms cycle with 4 servo ticks costs a few tens of microseconds).
+
+mod config;
+mod stats;
+
+pub use config::{
+    ChecksConfig, EstimateConfig, HandshakeConfig, ImpedanceConfig, ImpedanceLimits, KrcConfig,
+    MirrorCheck, MissingCheck, OnClose, PerJoint, QualityCheck, QualityConfig, QualityLevel,
+    QualityThreshold, Reaction, SimpleCheck, SpeedCheck, TemperatureConfig, TorqueCheck,
+    TorqueInitCheck, Window,
+};
+pub use stats::{StatsWindow, WINDOW, classify};
+
+use crate::model::{FrameId, Model, ModelError, Workspace};
+use crate::sim::{Plant, Sensor, SimError};
+use config::Resolved;
+use fri_protocol::{
+    CartVector, CmdDatagram, CommandData, CommandFlags, ControlStrategy, DecodeError, Frame,
+    FriState, InterfaceStatistics, Jacobian, KrlData, MassMatrix, MsrDatagram, Quality,
+    SendCounter, SeqEvent, SeqTracker, seq_diff,
+};
+use nalgebra::{IsometryMatrix3, SMatrix, SVector};
+
+/// Joints of the LWR.
+const N: usize = 7;
+type Vector7 = SVector<f64, N>;
+
+/// `robot.power` with every drive on (one bit per drive).
+pub const POWER_ON: u16 = 0x7F;
+/// KRL status after `friOpen` / `friStop`: MON, ready.
+pub const STATUS_MON: i32 = 10;
+/// KRL status after `friStart`: CMD.
+pub const STATUS_CMD: i32 = 20;
+/// KRL status after `friClose`.
+pub const STATUS_CLOSED: i32 = 30;
+/// Request value for `friStart`.
+pub const REQUEST_START: i32 = 10;
+/// Request value for `friStop`.
+pub const REQUEST_STOP: i32 = 20;
+/// Request value for `friClose`.
+pub const REQUEST_CLOSE: i32 = 30;
+
+/// What can go wrong in the emulator: a bad setting (naming the key and value), a model
+/// that does not load, or a plant step that fails.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum KrcError {
+    /// A setting out of range.
+    #[error("setting '{key}' = {value}: {reason}")]
+    BadSetting {
+        /// The key, e.g. `krc.handshake.start_cycles`.
+        key: String,
+        /// The value as given.
+        value: String,
+        /// What it must be.
+        reason: String,
+    },
+    /// The controller's model or the plant's model.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The plant could not be built or stepped.
+    #[error("plant: {0}")]
+    Plant(#[from] SimError),
+}
+
+impl KrcError {
+    pub(crate) fn bad(key: &str, value: String, reason: String) -> Self {
+        Self::BadSetting { key: key.to_owned(), value, reason }
+    }
+}
+
+/// The controller's checks, with their error codes (the value put in the error field).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Check {
+    /// 1: quality below the threshold in CMD.
+    Quality = 1,
+    /// 2: command flags changed in CMD.
+    FlagsChanged = 2,
+    /// 3: position not mirrored in MON or with the drives off.
+    NotMirrored = 3,
+    /// 4: added torque not near zero at the switch to CMD.
+    TorqueNotInitialised = 4,
+    /// 5: commanded or measured speed, or position deviation, too large.
+    SpeedLimit = 5,
+    /// 6: added or motor torque beyond the limits.
+    TorqueLimit = 6,
+    /// 7: too many commands missing in a row in CMD.
+    CommandMissing = 7,
+    /// 8: strategy request refused.
+    StrategyRefused = 8,
+    /// 9: invalid command values.
+    InvalidCommand = 9,
+}
+
+impl Check {
+    /// Every check, by code.
+    pub const ALL: [Check; 9] = [
+        Check::Quality,
+        Check::FlagsChanged,
+        Check::NotMirrored,
+        Check::TorqueNotInitialised,
+        Check::SpeedLimit,
+        Check::TorqueLimit,
+        Check::CommandMissing,
+        Check::StrategyRefused,
+        Check::InvalidCommand,
+    ];
+
+    /// The error code (1..=9).
+    pub const fn code(self) -> i32 {
+        self as i32
+    }
+
+    /// The check of that code.
+    pub fn from_code(code: i32) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.code() == code)
+    }
+
+    /// A short name for logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Check::Quality => "quality below threshold",
+            Check::FlagsChanged => "cmdFlags changed during cmd mode",
+            Check::NotMirrored => "jntPos not mirrored (FRI interpolation error)",
+            Check::TorqueNotInitialised => "addJntTrq not properly initialized",
+            Check::SpeedLimit => "FRI speed limit",
+            Check::TorqueLimit => "torque limit",
+            Check::CommandMissing => "commands missing",
+            Check::StrategyRefused => "strategy change refused",
+            Check::InvalidCommand => "invalid command",
+        }
+    }
+}
+
+/// The numbers behind a fired check: which joint (if any), the value seen and the limit.
+/// For flags: the bits received and the bits latched; for quality and strategies: their
+/// wire numbers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckDetail {
+    /// The joint (0-based), if the check is per joint.
+    pub joint: Option<usize>,
+    /// The value seen.
+    pub value: f64,
+    /// The limit it broke.
+    pub limit: f64,
+}
+
+/// Why the interface state changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StateCause {
+    /// `friOpen` (at start and after a restart).
+    Open,
+    /// `friStart`.
+    Start,
+    /// `friStop`.
+    Stop,
+    /// `friClose`.
+    Close,
+    /// A check fell back to MON.
+    Fallback(Check),
+    /// The controller restarted (fault injection).
+    Restart,
+}
+
+/// What happened.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EventKind {
+    /// The interface state changed.
+    State {
+        /// Before.
+        from: FriState,
+        /// After.
+        to: FriState,
+        /// Why.
+        cause: StateCause,
+    },
+    /// The quality changed.
+    Quality {
+        /// Before.
+        from: Quality,
+        /// After.
+        to: Quality,
+        /// The statistics that made it.
+        statistics: InterfaceStatistics,
+    },
+    /// The control strategy changed (in MON).
+    Strategy {
+        /// Before.
+        from: ControlStrategy,
+        /// After.
+        to: ControlStrategy,
+    },
+    /// The remote changed its command flags (in MON: allowed).
+    Flags {
+        /// Before.
+        from: CommandFlags,
+        /// After.
+        to: CommandFlags,
+    },
+    /// `friStart` was requested but waits.
+    StartWaiting {
+        /// The current quality.
+        quality: Quality,
+        /// Consecutive cycles at the start quality so far.
+        good_cycles: u32,
+        /// Cycles needed.
+        needed: u32,
+        /// The brakes are applied (a check fired), so the start waits for them.
+        braked: bool,
+    },
+    /// A check fired.
+    Check {
+        /// Which.
+        check: Check,
+        /// What the controller did.
+        reaction: Reaction,
+        /// The numbers.
+        detail: CheckDetail,
+    },
+    /// Brakes applied or released.
+    Brakes {
+        /// Applied.
+        on: bool,
+    },
+    /// Drive power switched.
+    Power {
+        /// On.
+        on: bool,
+    },
+    /// A received datagram did not decode.
+    Decode {
+        /// Why.
+        error: DecodeError,
+    },
+    /// The controller restarted: silence, then counters reset and `friOpen`.
+    Restart {
+        /// Silent cycles before `friOpen`.
+        silent_cycles: u32,
+    },
+}
+
+impl std::fmt::Display for EventKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::State { from, to, cause } => write!(f, "state {from:?} -> {to:?} ({cause:?})"),
+            Self::Quality { from, to, statistics: s } => write!(
+                f,
+                "quality {from:?} -> {to:?} (answer rate {:.3}, latency {:.3} ms, jitter {:.3} ms, misses {})",
+                s.answer_rate,
+                s.latency * 1e3,
+                s.jitter * 1e3,
+                s.miss_counter
+            ),
+            Self::Strategy { from, to } => write!(f, "strategy {from:?} -> {to:?}"),
+            Self::Flags { from, to } => {
+                write!(f, "cmdFlags {:#06x} -> {:#06x} (in MON)", from.bits(), to.bits())
+            }
+            Self::StartWaiting { quality, good_cycles, needed, braked } => write!(
+                f,
+                "friStart requested, waiting: quality {quality:?} for {good_cycles}/{needed} cycles{}",
+                if *braked { ", brakes applied" } else { "" }
+            ),
+            Self::Check { check, reaction, detail } => {
+                write!(f, "check {} ({}): ", check.code(), check.name())?;
+                if let Some(j) = detail.joint {
+                    write!(f, "joint A{} ", j + 1)?;
+                }
+                write!(f, "value {} limit {} -> {reaction}", detail.value, detail.limit)
+            }
+            Self::Brakes { on } => {
+                f.write_str(if *on { "brakes applied" } else { "brakes released" })
+            }
+            Self::Power { on } => f.write_str(if *on { "drives on" } else { "drives off" }),
+            Self::Decode { error } => write!(f, "command rejected: {error}"),
+            Self::Restart { silent_cycles } => {
+                write!(f, "controller restart: silent for {silent_cycles} cycles")
+            }
+        }
+    }
+}
+
+/// An event with the cycle and simulated time it happened at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KrcEvent {
+    /// Cycle number since the emulator was built.
+    pub cycle: u64,
+    /// Simulated time \[s\].
+    pub time: f64,
+    /// What.
+    pub kind: EventKind,
+}
+
+/// What [`Krc::receive`] made of a datagram.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Receipt {
+    /// The first valid answer to this cycle's measurement: it acts.
+    Accepted,
+    /// It answers this cycle's measurement, but at or after the period (a miss).
+    Late,
+    /// A second answer to this cycle's measurement.
+    Duplicate,
+    /// It answers an older measurement.
+    Old {
+        /// Measurements behind the current one.
+        behind: u16,
+    },
+    /// Its `reflSeqCount` names no measurement sent (ahead of the current one).
+    Unexpected,
+    /// It did not decode.
+    Decode(DecodeError),
+    /// No measurement was sent this cycle (the interface is silent or closed).
+    NotListening,
+}
+
+/// Counts since the emulator was built (not reset by a restart).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct KrcCounters {
+    /// Measurements built.
+    pub measurements: u64,
+    /// Cycles answered in time.
+    pub answered: u64,
+    /// Cycles without an answer in time.
+    pub missed: u64,
+    /// Answers after the period.
+    pub late: u64,
+    /// Second answers to a measurement.
+    pub duplicates: u64,
+    /// Answers to older measurements.
+    pub old: u64,
+    /// Answers to measurements never sent.
+    pub unexpected: u64,
+    /// Datagrams that did not decode.
+    pub decode_errors: u64,
+    /// Times each check fired, by code (index 0 unused).
+    pub checks: [u64; 10],
+    /// Gaps in the remote's `sendSeqCount` (its lost answers, as the controller sees them).
+    pub remote_gaps: u64,
+}
+
+/// What a finished cycle was.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CycleOutcome {
+    /// The cycle's number.
+    pub cycle: u64,
+    /// A measurement was sent.
+    pub sent: bool,
+    /// It was answered in time.
+    pub answered: bool,
+    /// The interface state after the cycle.
+    pub state: FriState,
+    /// The quality after the cycle.
+    pub quality: Quality,
+}
+
+/// Where the interface is in its life.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    /// `friOpen` done: MON or CMD, sending.
+    Open,
+    /// After `friClose`: sending with state OFF for this many more cycles.
+    Closing(u32),
+    /// Not sending for this many more cycles, then `friOpen`.
+    Silent(u32),
+    /// The KRL program ended.
+    Finished,
+}
+
+/// What the measurement of this cycle said, for checking its answer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Sent {
+    seq: u16,
+    /// `cmdJntPos + cmdJntPosFriOffset` as the remote computes it from the wire (f32).
+    mirror: [f32; N],
+    /// `msrJntPos` as sent.
+    q_msr: [f32; N],
+}
+
+/// Gains of the law in effect.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Gains {
+    stiffness: Vector7,
+    damping: Vector7,
+    add_torque: Vector7,
+}
+
+/// The emulated KRC2lr with FRI: see [the module docs](self).
+#[derive(Debug)]
+pub struct Krc {
+    config: KrcConfig,
+    resolved: Resolved,
+    period_ms: u32,
+    period: f64,
+    plant: Plant<N>,
+    model: Model<N>,
+    tcp: FrameId,
+    sensor: Sensor<N>,
+    workspace: Workspace<f64, N, 1>,
+    velocity_limits: Vector7,
+    effort_limits: Vector7,
+
+    phase: Phase,
+    state: FriState,
+    quality: Quality,
+    strategy: ControlStrategy,
+    counter: SendCounter,
+    refl: u16,
+    remote_seq: SeqTracker,
+    window: StatsWindow,
+    statistics: InterfaceStatistics,
+    miss_counter: u32,
+    cycle: u64,
+
+    sent: Option<Sent>,
+    answer: Option<(CmdDatagram, f64)>,
+
+    status: i32,
+    error_code: i32,
+    start_armed: bool,
+    start_waiting_reported: bool,
+    good_cycles: u32,
+    missed_in_row: u32,
+    last_flags: Option<CommandFlags>,
+    latched_flags: CommandFlags,
+
+    cmd_jnt_pos: Vector7,
+    offset: Vector7,
+    target: Vector7,
+    prev_target: Vector7,
+    gains: Gains,
+    base_power: bool,
+    power: bool,
+    brakes: bool,
+    tau_motor: Vector7,
+    temperature: [f64; N],
+
+    failing: [bool; 10],
+    failing_now: [bool; 10],
+    counters: KrcCounters,
+    events: Vec<KrcEvent>,
+}
+
+fn to_f32(v: &Vector7) -> [f32; N] {
+    std::array::from_fn(|i| v[i] as f32)
+}
+
+fn from_f32(v: &[f32; N]) -> Vector7 {
+    Vector7::from_fn(|i, _| f64::from(v[i]))
+}
+
+impl Krc {
+    /// An emulated controller with `period_ms` (1..=100, the `friOpen` argument), the
+    /// plant as the true robot, `model` as the controller's own (`g_KRC`, `M`, `J`; often
+    /// a clone of the plant's), and the position sensor. The KRL program calls `friOpen`
+    /// at once: state MON, the robot held where the plant stands.
+    ///
+    /// # Errors
+    /// [`KrcError::BadSetting`] for a setting out of range, [`KrcError::Model`] if the
+    /// model has no `tcp` frame.
+    pub fn new(
+        config: &KrcConfig,
+        period_ms: u32,
+        plant: Plant<N>,
+        model: Model<N>,
+        sensor: Sensor<N>,
+    ) -> Result<Self, KrcError> {
+        let resolved = config.validate()?;
+        if !(1..=100).contains(&period_ms) {
+            return Err(KrcError::bad(
+                "peer.period_ms",
+                period_ms.to_string(),
+                "must be 1..=100 (the friOpen period in ms)".to_owned(),
+            ));
+        }
+        let tcp = model.frame_id("tcp")?;
+        let q = *plant.q();
+        let monitor = Gains {
+            stiffness: Vector7::from(resolved.monitor_stiffness),
+            damping: Vector7::from(resolved.monitor_damping),
+            add_torque: Vector7::zeros(),
+        };
+        let strategy = ControlStrategy::from_krl_strategy(config.strategy)
+            .unwrap_or(ControlStrategy::JointImpedance);
+        let mut krc = Self {
+            config: config.clone(),
+            resolved,
+            period_ms,
+            period: f64::from(period_ms) * 1e-3,
+            velocity_limits: plant.model().velocity_limits(),
+            effort_limits: plant.model().effort_limits(),
+            tau_motor: model.gravity_torque(&q),
+            plant,
+            model,
+            tcp,
+            sensor,
+            workspace: Workspace::new([tcp]),
+            phase: Phase::Silent(0),
+            state: FriState::Off,
+            quality: Quality::Unacceptable,
+            strategy,
+            counter: SendCounter::new(config.first_seq),
+            refl: 0,
+            remote_seq: SeqTracker::new(),
+            window: StatsWindow::default(),
+            statistics: InterfaceStatistics::default(),
+            miss_counter: 0,
+            cycle: 0,
+            sent: None,
+            answer: None,
+            status: STATUS_MON,
+            error_code: 0,
+            start_armed: true,
+            start_waiting_reported: false,
+            good_cycles: 0,
+            missed_in_row: 0,
+            last_flags: None,
+            latched_flags: CommandFlags::empty(),
+            cmd_jnt_pos: q,
+            offset: Vector7::zeros(),
+            target: q,
+            prev_target: q,
+            gains: monitor,
+            base_power: config.power,
+            power: config.power,
+            brakes: false,
+            temperature: [config.temperature.ambient; N],
+            failing: [false; 10],
+            failing_now: [false; 10],
+            counters: KrcCounters::default(),
+            events: Vec::new(),
+        };
+        krc.update_power();
+        krc.open();
+        Ok(krc)
+    }
+
+    // ---------------------------------------------------------------------------------
+    // Accessors
+
+    /// The configuration.
+    pub fn config(&self) -> &KrcConfig {
+        &self.config
+    }
+
+    /// The period \[s\].
+    pub fn period(&self) -> f64 {
+        self.period
+    }
+
+    /// The period \[ms\].
+    pub fn period_ms(&self) -> u32 {
+        self.period_ms
+    }
+
+    /// Cycles finished so far.
+    pub fn cycle(&self) -> u64 {
+        self.cycle
+    }
+
+    /// Simulated time \[s\]: cycles × period.
+    pub fn time(&self) -> f64 {
+        self.cycle as f64 * self.period
+    }
+
+    /// The interface state.
+    pub fn state(&self) -> FriState {
+        self.state
+    }
+
+    /// The quality.
+    pub fn quality(&self) -> Quality {
+        self.quality
+    }
+
+    /// The statistics as the next measurement reports them.
+    pub fn statistics(&self) -> InterfaceStatistics {
+        self.statistics
+    }
+
+    /// The active control strategy.
+    pub fn strategy(&self) -> ControlStrategy {
+        self.strategy
+    }
+
+    /// The KRL status (10, 20, 30).
+    pub fn status(&self) -> i32 {
+        self.status
+    }
+
+    /// The error code of the last check that fired (0 none).
+    pub fn error_code(&self) -> i32 {
+        self.error_code
+    }
+
+    /// Whether the brakes are applied because of a check.
+    pub fn brakes(&self) -> bool {
+        self.brakes
+    }
+
+    /// Whether the drives are powered.
+    pub fn power(&self) -> bool {
+        self.power
+    }
+
+    /// The plant (the true robot).
+    pub fn plant(&self) -> &Plant<N> {
+        &self.plant
+    }
+
+    /// The plant, to change its state or loads between cycles.
+    pub fn plant_mut(&mut self) -> &mut Plant<N> {
+        &mut self.plant
+    }
+
+    /// The controller's own model.
+    pub fn model(&self) -> &Model<N> {
+        &self.model
+    }
+
+    /// The setpoint `cmdJntPos + cmdJntPosFriOffset` \[rad\].
+    pub fn setpoint(&self) -> Vector7 {
+        self.cmd_jnt_pos + self.offset
+    }
+
+    /// The motor torque of the last servo tick [N·m].
+    pub fn motor_torque(&self) -> &Vector7 {
+        &self.tau_motor
+    }
+
+    /// The counts so far.
+    pub fn counters(&self) -> &KrcCounters {
+        &self.counters
+    }
+
+    /// Whether measurements are being sent (the interface is open or closing).
+    pub fn is_sending(&self) -> bool {
+        matches!(self.phase, Phase::Open | Phase::Closing(_))
+    }
+
+    /// Whether the KRL program has ended (after `friClose` with `on_close = "exit"`).
+    pub fn is_finished(&self) -> bool {
+        self.phase == Phase::Finished
+    }
+
+    /// Takes the events queued so far.
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, KrcEvent> {
+        self.events.drain(..)
+    }
+
+    // ---------------------------------------------------------------------------------
+    // Outside interventions
+
+    /// Switches the drive power (as the enabling switch would); the `power_off` windows of
+    /// the configuration still apply on top.
+    pub fn set_power(&mut self, on: bool) {
+        self.base_power = on;
+        self.update_power();
+    }
+
+    /// A controller restart: silence for `silent_ms`, then the counters reset
+    /// (`first_seq`, statistics, miss counter) and the KRL program starts over (`friOpen`,
+    /// state MON, the configured strategy, no error). The robot is held meanwhile.
+    pub fn restart(&mut self, silent_ms: u32) {
+        let silent_cycles = silent_ms.div_ceil(self.period_ms).max(1);
+        self.push_event(EventKind::Restart { silent_cycles });
+        self.set_state(FriState::Off, StateCause::Restart);
+        self.phase = Phase::Silent(silent_cycles);
+        self.sent = None;
+        self.answer = None;
+    }
+
+    // ---------------------------------------------------------------------------------
+    // The cycle
+
+    /// The measurement datagram of this cycle, for the current state; `None` while the
+    /// interface is silent. Call once per cycle, before [`receive`](Self::receive).
+    ///
+    /// # Real-time
+    /// No allocation: one kinematic sweep and two forward passes of the controller's model.
+    pub fn measurement(&mut self) -> Option<MsrDatagram> {
+        if !self.is_sending() {
+            self.sent = None;
+            return None;
+        }
+        let t = self.time();
+        let q = *self.plant.q();
+        let q_msr = self.sensor.measure(&q);
+        self.model.sweep(&q, &Vector7::zeros(), &mut self.workspace);
+        let ws = &self.workspace;
+        let tcp = &ws.frames[0];
+        let tau_ext = self.plant.external_torque(t, &q);
+        let est = tau_ext * (1.0 + self.config.estimate.relative_error)
+            + Vector7::from(self.resolved.estimate_bias);
+        let j = &tcp.jacobian;
+        let wrench = (j * j.transpose())
+            .cholesky()
+            .map(|c| c.solve(&(j * est)))
+            .unwrap_or_else(nalgebra::Vector6::zeros);
+        let setpoint = self.setpoint();
+        let cmd_pose = self.model.frame_pose(&self.cmd_jnt_pos, self.tcp);
+        let set_pose = self.model.frame_pose(&setpoint, self.tcp);
+        let offset_pose: IsometryMatrix3<f64> = cmd_pose.inverse() * set_pose;
+
+        let header = self.counter.msr_header(self.refl);
+        let mut krl = KrlData::default();
+        krl.int_data[self.config.handshake.status_index] = self.status;
+        krl.int_data[self.config.handshake.error_index] = self.error_code;
+        let mut msr = MsrDatagram { header, krl, ..MsrDatagram::default() };
+        let i = &mut msr.interface;
+        i.timestamp = t as f32;
+        i.state = self.state;
+        i.quality = self.quality;
+        i.desired_msr_sample_time = self.period as f32;
+        i.desired_cmd_sample_time = self.period as f32;
+        i.safety_limits = self.config.safety_factor as f32;
+        i.statistics = self.statistics;
+        let r = &mut msr.robot;
+        r.power = if self.power { POWER_ON } else { 0 };
+        r.control = self.strategy;
+        r.error = 0;
+        r.warning = 0;
+        r.temperature = self.temperature.map(|x| x as f32);
+        let d = &mut msr.data;
+        d.msr_jnt_pos = to_f32(&q_msr);
+        d.msr_cart_pos = Frame::from_rotation_translation(
+            tcp.pose.rotation.matrix(),
+            &tcp.pose.translation.vector,
+        );
+        d.cmd_jnt_pos = to_f32(&self.cmd_jnt_pos);
+        d.cmd_jnt_pos_fri_offset = to_f32(&self.offset);
+        d.cmd_cart_pos = Frame::from_rotation_translation(
+            cmd_pose.rotation.matrix(),
+            &cmd_pose.translation.vector,
+        );
+        d.cmd_cart_pos_fri_offset = Frame::from_rotation_translation(
+            offset_pose.rotation.matrix(),
+            &offset_pose.translation.vector,
+        );
+        d.msr_jnt_trq = to_f32(&self.tau_motor);
+        d.est_ext_jnt_trq = to_f32(&est);
+        d.est_ext_tcp_ft = CartVector::from_conventional(&wrench);
+        d.jacobian = Jacobian::from_conventional(j);
+        d.mass_matrix = MassMatrix::from_matrix(&ws.mass_matrix);
+        d.gravity = to_f32(&ws.gravity);
+
+        self.sent = Some(Sent {
+            seq: header.send_seq_count,
+            mirror: d.mirror_jnt_pos(),
+            q_msr: d.msr_jnt_pos,
+        });
+        self.answer = None;
+        self.counters.measurements += 1;
+        Some(msr)
+    }
+
+    /// One datagram received during this cycle, `latency` \[s\] after this cycle's
+    /// measurement was sent (in lockstep: simulated). The first valid answer to this
+    /// cycle's measurement with a latency below the period is kept for
+    /// [`finish_cycle`](Self::finish_cycle); everything else is counted and ignored.
+    ///
+    /// # Real-time
+    /// No allocation unless it queues a decode-error event.
+    pub fn receive(&mut self, bytes: &[u8], latency: f64) -> Receipt {
+        let cmd = match CmdDatagram::decode(bytes) {
+            Ok(cmd) => cmd,
+            Err(error) => {
+                self.counters.decode_errors += 1;
+                self.push_event(EventKind::Decode { error });
+                return Receipt::Decode(error);
+            }
+        };
+        let Some(sent) = self.sent else {
+            return Receipt::NotListening;
+        };
+        let d = seq_diff(cmd.header.refl_seq_count, sent.seq);
+        if d < 0 {
+            self.counters.old += 1;
+            return Receipt::Old { behind: d.unsigned_abs() };
+        }
+        if d > 0 {
+            self.counters.unexpected += 1;
+            return Receipt::Unexpected;
+        }
+        if self.answer.is_some() {
+            self.counters.duplicates += 1;
+            return Receipt::Duplicate;
+        }
+        if latency.is_nan() || latency >= self.period {
+            self.counters.late += 1;
+            return Receipt::Late;
+        }
+        let seq = cmd.header.send_seq_count;
+        match self.remote_seq.observe(seq) {
+            SeqEvent::Gap { .. } => self.counters.remote_gaps += 1,
+            SeqEvent::Old { .. } | SeqEvent::Duplicate => {
+                // The remote restarted its counter: accept the new numbering.
+                self.remote_seq.reset();
+                self.remote_seq.observe(seq);
+            }
+            SeqEvent::First | SeqEvent::InOrder => {}
+        }
+        self.refl = seq;
+        self.answer = Some((cmd, latency.max(0.0)));
+        Receipt::Accepted
+    }
+
+    /// Ends the cycle: statistics and quality, the checks and the KRL program on the
+    /// answer (if any), the drives, then the plant integrated over one period.
+    ///
+    /// # Errors
+    /// [`KrcError::Plant`] if the plant's state would become non-finite.
+    ///
+    /// # Real-time
+    /// No allocation unless an event is queued.
+    pub fn finish_cycle(&mut self) -> Result<CycleOutcome, KrcError> {
+        let sent = self.sent.take();
+        let answer = self.answer.take();
+        let phase_at_start = self.phase;
+        let open = self.phase == Phase::Open;
+        if sent.is_some() && open {
+            self.window.push(answer.map(|(_, latency)| latency));
+            if answer.is_some() {
+                self.counters.answered += 1;
+            } else {
+                self.counters.missed += 1;
+                self.miss_counter = self.miss_counter.wrapping_add(1);
+            }
+            self.statistics = self.window.statistics(self.miss_counter);
+            let quality =
+                classify(&self.statistics, self.window.len(), &self.config.quality, self.period);
+            if quality != self.quality {
+                self.push_event(EventKind::Quality {
+                    from: self.quality,
+                    to: quality,
+                    statistics: self.statistics,
+                });
+                self.quality = quality;
+            }
+            let start_quality = Quality::from(self.config.handshake.start_quality);
+            self.good_cycles =
+                if quality >= start_quality { self.good_cycles.saturating_add(1) } else { 0 };
+        }
+        if open && let Some(sent) = sent {
+            self.process(answer.map(|(cmd, _)| cmd), &sent);
+        }
+        self.update_power();
+        self.integrate()?;
+        // A phase entered in this cycle (friClose) counts from the next one.
+        if self.phase == phase_at_start {
+            self.advance_phase();
+        }
+        self.update_temperatures();
+        self.failing = self.failing_now;
+        self.failing_now = [false; 10];
+        self.cycle += 1;
+        Ok(CycleOutcome {
+            cycle: self.cycle - 1,
+            sent: sent.is_some(),
+            answered: answer.is_some(),
+            state: self.state,
+            quality: self.quality,
+        })
+    }
+
+    // ---------------------------------------------------------------------------------
+    // Internals
+
+    fn push_event(&mut self, kind: EventKind) {
+        self.events.push(KrcEvent { cycle: self.cycle, time: self.time(), kind });
+    }
+
+    fn set_state(&mut self, to: FriState, cause: StateCause) {
+        if to != self.state {
+            self.push_event(EventKind::State { from: self.state, to, cause });
+            self.state = to;
+        }
+    }
+
+    fn monitor_gains(&self) -> Gains {
+        Gains {
+            stiffness: Vector7::from(self.resolved.monitor_stiffness),
+            damping: Vector7::from(self.resolved.monitor_damping),
+            add_torque: Vector7::zeros(),
+        }
+    }
+
+    /// `friOpen`: counters reset, MON, the configured strategy, the robot held where it is.
+    fn open(&mut self) {
+        self.counter = SendCounter::new(self.config.first_seq);
+        self.refl = 0;
+        self.remote_seq = SeqTracker::new();
+        self.window.clear();
+        self.statistics = InterfaceStatistics::default();
+        self.miss_counter = 0;
+        self.quality = Quality::Unacceptable;
+        self.good_cycles = 0;
+        self.missed_in_row = 0;
+        self.last_flags = None;
+        self.latched_flags = CommandFlags::empty();
+        self.status = STATUS_MON;
+        self.error_code = 0;
+        self.start_armed = true;
+        self.start_waiting_reported = false;
+        let strategy = ControlStrategy::from_krl_strategy(self.config.strategy)
+            .unwrap_or(ControlStrategy::JointImpedance);
+        if strategy != self.strategy {
+            self.push_event(EventKind::Strategy { from: self.strategy, to: strategy });
+            self.strategy = strategy;
+        }
+        self.cmd_jnt_pos = *self.plant.q();
+        self.hold_here();
+        if self.brakes {
+            self.brakes = false;
+            self.push_event(EventKind::Brakes { on: false });
+        }
+        self.phase = Phase::Open;
+        self.set_state(FriState::Monitor, StateCause::Open);
+    }
+
+    /// The setpoint becomes the robot's present position, with the default impedance.
+    fn hold_here(&mut self) {
+        let q = *self.plant.q();
+        self.offset = q - self.cmd_jnt_pos;
+        self.target = q;
+        self.prev_target = q;
+        self.gains = self.monitor_gains();
+    }
+
+    fn update_power(&mut self) {
+        let t = self.time();
+        let windowed = self.config.power_off.iter().any(|w| w.start <= t && t < w.end);
+        let on = self.base_power && !windowed;
+        if on != self.power {
+            self.power = on;
+            self.push_event(EventKind::Power { on });
+            self.plant_hold();
+            self.hold_here();
+        }
+    }
+
+    fn advance_phase(&mut self) {
+        match self.phase {
+            Phase::Closing(left) if left <= 1 => match self.config.handshake.on_close {
+                OnClose::Exit => self.phase = Phase::Finished,
+                OnClose::Reopen => {
+                    self.phase = Phase::Silent(
+                        self.config.handshake.reopen_ms.div_ceil(self.period_ms).max(1),
+                    );
+                }
+            },
+            Phase::Closing(left) => self.phase = Phase::Closing(left - 1),
+            Phase::Silent(left) if left <= 1 => self.open(),
+            Phase::Silent(left) => self.phase = Phase::Silent(left - 1),
+            Phase::Open | Phase::Finished => {}
+        }
+    }
+
+    /// A check's condition holds: report it (once per episode) and react.
+    fn fire(&mut self, check: Check, detail: CheckDetail) -> bool {
+        let reaction = self.config.checks.reaction(check);
+        if reaction == Reaction::Off {
+            return false;
+        }
+        let index = check.code() as usize;
+        self.failing_now[index] = true;
+        if !self.failing[index] {
+            self.push_event(EventKind::Check { check, reaction, detail });
+            self.counters.checks[index] += 1;
+            // Keep `failing` set for the rest of this cycle too (checks inside the servo
+            // ticks).
+            self.failing[index] = true;
+        }
+        self.error_code = check.code();
+        if reaction < Reaction::Monitor {
+            return false;
+        }
+        if self.state == FriState::Command {
+            self.set_state(FriState::Monitor, StateCause::Fallback(check));
+            self.status = STATUS_MON;
+            if self.config.handshake.rearm_after_fallback {
+                self.start_armed = false;
+            }
+            self.hold_here();
+        }
+        if reaction == Reaction::Brakes && !self.brakes {
+            self.brakes = true;
+            self.push_event(EventKind::Brakes { on: true });
+            self.plant_hold();
+            self.hold_here();
+        }
+        true
+    }
+
+    /// Velocities to zero, position kept.
+    fn plant_hold(&mut self) {
+        let q = *self.plant.q();
+        // A finite state stays finite.
+        let _ = self.plant.set_state(q, Vector7::zeros());
+    }
+
+    fn process(&mut self, answer: Option<CmdDatagram>, sent: &Sent) {
+        if self.state == FriState::Command {
+            let min = Quality::from(self.config.checks.quality.min);
+            if self.quality < min {
+                let detail = CheckDetail {
+                    joint: None,
+                    value: f64::from(self.quality.as_u16()),
+                    limit: f64::from(min.as_u16()),
+                };
+                self.fire(Check::Quality, detail);
+            }
+        }
+        let Some(cmd) = answer else {
+            if self.state == FriState::Command {
+                self.missed_in_row += 1;
+                let bridge = self.config.checks.missing.bridge_cycles;
+                if self.missed_in_row > bridge {
+                    let detail = CheckDetail {
+                        joint: None,
+                        value: f64::from(self.missed_in_row),
+                        limit: f64::from(bridge),
+                    };
+                    self.fire(Check::CommandMissing, detail);
+                } else {
+                    // Bridged: the last command is held.
+                    self.prev_target = self.target;
+                }
+            }
+            return;
+        };
+        self.missed_in_row = 0;
+        self.apply_command(&cmd, sent);
+        if self.state != FriState::Off {
+            self.krl_program(&cmd);
+        }
+    }
+
+    fn mirror_error(&self, command: &CommandData, sent: &Sent) -> Option<CheckDetail> {
+        if !command.flags.contains(CommandFlags::JNT_POS) {
+            return None;
+        }
+        let tolerance = self.config.checks.not_mirrored.tolerance;
+        (0..N)
+            .map(|j| (j, f64::from(command.jnt_pos[j]) - f64::from(sent.mirror[j])))
+            .find(|(_, e)| e.abs() > tolerance)
+            .map(|(j, e)| CheckDetail { joint: Some(j), value: e, limit: tolerance })
+    }
+
+    fn apply_command(&mut self, cmd: &CmdDatagram, sent: &Sent) {
+        let c = &cmd.command;
+        if let Err(bad) = cmd.check_finite() {
+            let detail = CheckDetail {
+                joint: Some(bad.index),
+                value: f64::from(bad.value),
+                limit: f64::NAN,
+            };
+            self.fire(Check::InvalidCommand, detail);
+            return;
+        }
+        if self.state != FriState::Command {
+            if self.last_flags != Some(c.flags) {
+                let from = self.last_flags.unwrap_or(CommandFlags::empty());
+                self.push_event(EventKind::Flags { from, to: c.flags });
+            }
+            self.last_flags = Some(c.flags);
+            match self.mirror_error(c, sent) {
+                Some(detail) => {
+                    self.fire(Check::NotMirrored, detail);
+                }
+                None if self.brakes => {
+                    self.brakes = false;
+                    self.push_event(EventKind::Brakes { on: false });
+                }
+                None => {}
+            }
+            return;
+        }
+        // Command mode.
+        self.last_flags = Some(c.flags);
+        if c.flags != self.latched_flags {
+            let detail = CheckDetail {
+                joint: None,
+                value: f64::from(c.flags.bits()),
+                limit: f64::from(self.latched_flags.bits()),
+            };
+            if self.fire(Check::FlagsChanged, detail) {
+                return;
+            }
+        }
+        let impedance = self.strategy == ControlStrategy::JointImpedance;
+        if impedance {
+            let l = self.config.limits;
+            let out_of = |values: &[f32; N], max: f64| {
+                (0..N).find(|&j| !(0.0..=max).contains(&f64::from(values[j])))
+            };
+            for (flag, values, max) in [
+                (CommandFlags::JNT_STIFF, &c.jnt_stiffness, l.max_stiffness),
+                (CommandFlags::JNT_DAMP, &c.jnt_damping, l.max_damping),
+            ] {
+                if c.flags.contains(flag)
+                    && let Some(j) = out_of(values, max)
+                {
+                    let detail =
+                        CheckDetail { joint: Some(j), value: f64::from(values[j]), limit: max };
+                    if self.fire(Check::InvalidCommand, detail) {
+                        return;
+                    }
+                }
+            }
+            if c.flags.contains(CommandFlags::JNT_TRQ) {
+                let max = &self.resolved.max_add_jnt_trq;
+                if let Some(j) = (0..N).find(|&j| f64::from(c.add_jnt_trq[j]).abs() > max[j]) {
+                    let detail = CheckDetail {
+                        joint: Some(j),
+                        value: f64::from(c.add_jnt_trq[j]),
+                        limit: max[j],
+                    };
+                    if self.fire(Check::TorqueLimit, detail) {
+                        return;
+                    }
+                }
+            }
+        }
+        if !self.power {
+            // Drives off: the remote must mirror; nothing is applied.
+            if let Some(detail) = self.mirror_error(c, sent) {
+                self.fire(Check::NotMirrored, detail);
+            }
+            return;
+        }
+        let new_target = if c.flags.contains(CommandFlags::JNT_POS) {
+            from_f32(&c.jnt_pos)
+        } else {
+            self.target
+        };
+        let s = self.config.checks.speed_limit;
+        if s.velocity_factor > 0.0 {
+            let factor = s.velocity_factor * self.config.safety_factor;
+            let speed = (new_target - self.target) / self.period;
+            if let Some(j) = (0..N).find(|&j| speed[j].abs() > factor * self.velocity_limits[j]) {
+                let detail = CheckDetail {
+                    joint: Some(j),
+                    value: speed[j],
+                    limit: factor * self.velocity_limits[j],
+                };
+                if self.fire(Check::SpeedLimit, detail) {
+                    return;
+                }
+            }
+        }
+        if s.max_deviation > 0.0 {
+            let q_msr = from_f32(&sent.q_msr);
+            if let Some(j) = (0..N).find(|&j| (new_target[j] - q_msr[j]).abs() > s.max_deviation) {
+                let detail = CheckDetail {
+                    joint: Some(j),
+                    value: new_target[j] - q_msr[j],
+                    limit: s.max_deviation,
+                };
+                if self.fire(Check::SpeedLimit, detail) {
+                    return;
+                }
+            }
+        }
+        self.prev_target = self.target;
+        self.target = new_target;
+        self.offset = new_target - self.cmd_jnt_pos;
+        let monitor = self.monitor_gains();
+        self.gains = if impedance {
+            let pick = |flag: CommandFlags, values: &[f32; N], default: Vector7| {
+                if c.flags.contains(flag) { from_f32(values) } else { default }
+            };
+            Gains {
+                stiffness: pick(CommandFlags::JNT_STIFF, &c.jnt_stiffness, monitor.stiffness),
+                damping: pick(CommandFlags::JNT_DAMP, &c.jnt_damping, monitor.damping),
+                add_torque: pick(CommandFlags::JNT_TRQ, &c.add_jnt_trq, Vector7::zeros()),
+            }
+        } else {
+            Gains {
+                stiffness: Vector7::from(self.resolved.position_stiffness),
+                damping: Vector7::from(self.resolved.position_damping),
+                add_torque: Vector7::zeros(),
+            }
+        };
+    }
+
+    /// The virtual KRL program reads the remote's requests.
+    fn krl_program(&mut self, cmd: &CmdDatagram) {
+        let h = &self.config.handshake;
+        let requested = cmd.krl.int_data[h.strategy_index];
+        let request = cmd.krl.int_data[h.request_index];
+        if requested != 0 && Some(requested) != self.strategy.krl_strategy() {
+            let target = ControlStrategy::from_krl_strategy(requested);
+            match target {
+                Some(to @ (ControlStrategy::Position | ControlStrategy::JointImpedance))
+                    if self.state == FriState::Monitor =>
+                {
+                    self.push_event(EventKind::Strategy { from: self.strategy, to });
+                    self.strategy = to;
+                }
+                _ => {
+                    let detail = CheckDetail {
+                        joint: None,
+                        value: f64::from(requested),
+                        limit: f64::from(self.strategy.krl_strategy().unwrap_or(0)),
+                    };
+                    self.fire(Check::StrategyRefused, detail);
+                }
+            }
+        }
+        if request != REQUEST_START {
+            self.start_armed = true;
+            self.start_waiting_reported = false;
+        }
+        match (request, self.state) {
+            (REQUEST_START, FriState::Monitor) if self.start_armed => self.try_start(cmd),
+            (REQUEST_STOP, FriState::Command) => {
+                self.set_state(FriState::Monitor, StateCause::Stop);
+                self.status = STATUS_MON;
+                self.prev_target = self.target;
+                self.gains = self.monitor_gains();
+            }
+            (REQUEST_CLOSE, FriState::Monitor | FriState::Command) => {
+                self.set_state(FriState::Off, StateCause::Close);
+                self.status = STATUS_CLOSED;
+                self.phase = Phase::Closing(self.config.handshake.close_cycles.max(1));
+                self.hold_here();
+            }
+            _ => {}
+        }
+    }
+
+    fn try_start(&mut self, cmd: &CmdDatagram) {
+        let needed = self.config.handshake.start_cycles;
+        if self.brakes || self.good_cycles < needed {
+            if !self.start_waiting_reported {
+                self.start_waiting_reported = true;
+                self.push_event(EventKind::StartWaiting {
+                    quality: self.quality,
+                    good_cycles: self.good_cycles,
+                    needed,
+                    braked: self.brakes,
+                });
+            }
+            return;
+        }
+        let c = &cmd.command;
+        let blocking = |check: Check| {
+            self.failing_now[check.code() as usize]
+                && self.config.checks.reaction(check) >= Reaction::Monitor
+        };
+        if blocking(Check::NotMirrored) || blocking(Check::InvalidCommand) {
+            return;
+        }
+        if self.strategy == ControlStrategy::JointImpedance
+            && c.flags.contains(CommandFlags::JNT_TRQ)
+        {
+            let limit = self.config.checks.torque_not_initialised.limit;
+            if let Some(j) = (0..N).find(|&j| f64::from(c.add_jnt_trq[j]).abs() > limit) {
+                let detail =
+                    CheckDetail { joint: Some(j), value: f64::from(c.add_jnt_trq[j]), limit };
+                if self.fire(Check::TorqueNotInitialised, detail) {
+                    return;
+                }
+            }
+        }
+        self.latched_flags = c.flags;
+        self.status = STATUS_CMD;
+        self.error_code = 0;
+        self.start_waiting_reported = false;
+        self.missed_in_row = 0;
+        self.set_state(FriState::Command, StateCause::Start);
+    }
+
+    /// The law for one servo tick at the plant's state, towards `q_ref` moving at `dq_ref`
+    /// (the damping acts on `dq_ref − q̇`).
+    fn law(&self, q_ref: &Vector7, dq_ref: &Vector7, gains: &Gains) -> Vector7 {
+        let q = self.plant.q();
+        let dq = self.plant.dq();
+        let g = self.model.gravity_torque(q);
+        let m: SMatrix<f64, N, N> = self.model.mass_matrix(q);
+        Vector7::from_fn(|j, _| {
+            let k = gains.stiffness[j];
+            let damping = 2.0 * gains.damping[j] * (k * m[(j, j)]).max(0.0).sqrt();
+            k * (q_ref[j] - q[j]) + damping * (dq_ref[j] - dq[j]) + gains.add_torque[j] + g[j]
+        })
+    }
+
+    fn held(&self) -> bool {
+        self.brakes || !self.power || self.state == FriState::Off || self.phase != Phase::Open
+    }
+
+    /// Holds the plant (velocities to zero) and reports the torque the brakes take.
+    fn hold_plant(&mut self) {
+        self.plant_hold();
+        let q = *self.plant.q();
+        let t = self.plant.t();
+        self.tau_motor = self.plant.model().gravity_torque(&q) - self.plant.external_torque(t, &q);
+    }
+
+    fn integrate(&mut self) -> Result<(), KrcError> {
+        let t_end = (self.cycle + 1) as f64 * self.period;
+        let ticks = self.period_ms * self.config.servo_ticks_per_ms;
+        let dt = self.period / f64::from(ticks);
+        for i in 0..ticks {
+            if self.held() {
+                self.hold_plant();
+                break;
+            }
+            let commanding = self.state == FriState::Command;
+            let gains = if commanding { self.gains } else { self.monitor_gains() };
+            let s = f64::from(i + 1) / f64::from(ticks);
+            let q_ref = self.prev_target + (self.target - self.prev_target) * s;
+            // Strategy 10 is a position loop: its damping acts on the velocity error of the
+            // interpolated command. The impedance law damps the joint velocity itself.
+            let dq_ref = if commanding && self.strategy == ControlStrategy::Position {
+                (self.target - self.prev_target) / self.period
+            } else {
+                Vector7::zeros()
+            };
+            let mut tau = self.law(&q_ref, &dq_ref, &gains);
+            if commanding {
+                let factor = self.config.checks.torque_limit.effort_factor;
+                if let Some(j) = (0..N).find(|&j| tau[j].abs() > factor * self.effort_limits[j]) {
+                    let detail = CheckDetail {
+                        joint: Some(j),
+                        value: tau[j],
+                        limit: factor * self.effort_limits[j],
+                    };
+                    if self.fire(Check::TorqueLimit, detail) {
+                        if self.held() {
+                            self.hold_plant();
+                            break;
+                        }
+                        tau = self.law(
+                            &self.target.clone(),
+                            &Vector7::zeros(),
+                            &self.monitor_gains(),
+                        );
+                    }
+                }
+            }
+            for j in 0..N {
+                tau[j] = tau[j].clamp(-self.effort_limits[j], self.effort_limits[j]);
+            }
+            self.tau_motor = tau;
+            self.plant.step(&tau, dt)?;
+            let s = self.config.checks.speed_limit;
+            if self.state == FriState::Command && s.velocity_factor > 0.0 {
+                let factor = s.velocity_factor * self.config.safety_factor;
+                let dq = *self.plant.dq();
+                if let Some(j) = (0..N).find(|&j| dq[j].abs() > factor * self.velocity_limits[j]) {
+                    let detail = CheckDetail {
+                        joint: Some(j),
+                        value: dq[j],
+                        limit: factor * self.velocity_limits[j],
+                    };
+                    self.fire(Check::SpeedLimit, detail);
+                }
+            }
+        }
+        self.prev_target = self.target;
+        self.plant.set_time(t_end);
+        Ok(())
+    }
+
+    fn update_temperatures(&mut self) {
+        let c = &self.config.temperature;
+        let a = self.period / c.time_constant;
+        for j in 0..N {
+            let steady = c.ambient + c.heating * self.tau_motor[j] * self.tau_motor[j];
+            self.temperature[j] += a * (steady - self.temperature[j]);
+        }
+    }
+}
