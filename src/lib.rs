@@ -5,7 +5,6 @@
 //! - [`sim`]: the simulated robot: RK4 plant with friction and external loads, `f32` sensor.
 //! - [`paper`]: the paper's simulations and experiments, reproduced in simulation.
 //! - [`daemon`]: the FRI session state machine and cycle of the real-time daemon.
-//! - [`demo`]: `lwrd demo`, what runs so far, without hardware.
 //! - [`record`]: recording and PNG plots of time series (fonts embedded).
 //! - [`rt`]: the RT thread, the FRI socket, lock-free RT ↔ non-RT channels, timing stats, systemd.
 //!
@@ -13,7 +12,6 @@
 
 pub mod control;
 pub mod daemon;
-pub mod demo;
 pub mod model;
 pub mod paper;
 pub mod record;

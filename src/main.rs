@@ -19,13 +19,51 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Show what runs so far, with no arguments: the LWR model at the paper's start pose
-    /// packed into an FRI measurement datagram as the KRC would send it, decoded again,
-    /// and the daemon's answer in monitor mode.
+    /// The whole system without hardware, with no arguments: the simulated KRC and the
+    /// daemon in one process over loopback UDP; engage; the paper's experiment #1 motion;
+    /// a live status line; a summary of errors, timing and faults.
     Demo {
-        /// The model to use.
-        #[arg(long, default_value = "config/model-lwr.toml")]
+        /// The daemon's configuration.
+        #[arg(long, default_value = "config/lwrd.toml")]
         config: PathBuf,
+        /// The simulated KRC's configuration.
+        #[arg(long, default_value = "config/sim.toml")]
+        sim: PathBuf,
+        /// Run the simulated KRC in lockstep (deterministic, faster than real time) instead
+        /// of on its real-time clock.
+        #[arg(long)]
+        lockstep: bool,
+        /// Length of the motion [s].
+        #[arg(long, default_value_t = 12.0)]
+        duration: f64,
+    },
+    /// Benchmarks: `loop`, the daemon against the simulated KRC on its real-time clock.
+    Bench {
+        /// Which benchmark (`loop`).
+        #[arg(value_parser = ["loop"])]
+        what: String,
+        /// Seconds to hold engaged.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// The daemon's configuration.
+        #[arg(long, default_value = "config/lwrd.toml")]
+        config: PathBuf,
+        /// The simulated KRC's configuration.
+        #[arg(long, default_value = "config/sim.toml")]
+        sim: PathBuf,
+    },
+    /// Run the daemon (on the robot PC): the RT thread, the FRI socket, systemd READY=1 and
+    /// watchdog; SIGTERM stops it cleanly.
+    Run {
+        /// The configuration file.
+        #[arg(long, default_value = "config/lwrd.toml")]
+        config: PathBuf,
+        /// Engage as soon as the KRC is in monitor mode and hold the pose.
+        #[arg(long)]
+        start: bool,
     },
     /// Run the simulated KRC: an emulated KRC2lr with FRI that sends measurement datagrams
     /// to the remote over UDP, takes its commands, runs the KRL handshake and the
@@ -446,7 +484,39 @@ fn paper(
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { config } => lwrd::demo::run(&ModelConfig::load(&config)?),
+        Command::Demo { config, sim, lockstep, duration } => {
+            lwrd::daemon::demo(&config, &sim, lockstep, duration)
+        }
+        Command::Run { config, start } => lwrd::daemon::run_daemon(&config, start),
+        Command::Bench { what: _, seconds, json, config, sim } => {
+            let b = lwrd::daemon::bench_loop(&config, &sim, seconds)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&b)?);
+            } else {
+                let t = &b.timing;
+                println!("lwrd bench loop: {} s engaged, RT thread {}", b.seconds, b.policy);
+                println!(
+                    "{:<34} {:>8} {:>8} {:>8} {:>8} {:>8}",
+                    "", "p50", "p99", "p99.9", "max", "mean"
+                );
+                for (name, h) in [
+                    ("packet-in to packet-out [µs]", &t.latency),
+                    ("period [µs]", &t.period),
+                    ("jitter |period − 1 ms| [µs]", &t.jitter),
+                    ("compute [µs]", &t.compute),
+                ] {
+                    println!(
+                        "{:<34} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1}",
+                        name, h.p50_us, h.p99_us, h.p999_us, h.max_us, h.mean_us
+                    );
+                }
+                println!(
+                    "cycles {}, missed {}, longest run of misses {}, fault {:?}",
+                    t.cycles, t.missed, t.longest_miss_run, b.fault
+                );
+            }
+            Ok(())
+        }
         Command::SimPeer { config, overrides } => {
             lwrd::sim::peer::main(&config, &overrides).map(|_| ()).map_err(Into::into)
         }

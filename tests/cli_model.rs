@@ -1,5 +1,5 @@
 //! The `lwrd model` and `lwrd demo` commands as a user runs them: the JSON of `model eval`
-//! carries the library's numbers, errors name what was wrong, the demo's round trip holds.
+//! carries the library's numbers, errors name what was wrong, the demo runs the system.
 
 mod common;
 
@@ -98,14 +98,14 @@ fn model_info_lists_joints_and_mass() {
     assert!(text.starts_with("kuka_lwr4plus: 7 moving joints, moving mass 17.2915 kg"), "{text}");
 }
 
+/// `lwrd demo` end to end (the simulated KRC in lockstep, a 3 s motion): it engages,
+/// tracks, stops and prints its summary.
 #[test]
-fn demo_round_trips_a_model_filled_exchange() {
-    let out = lwrd(&["demo"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+fn demo_runs_the_whole_system() {
+    let out = lwrd(&["demo", "--lockstep", "--duration", "3"]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("round trips: measurement ok, command ok"), "{text}");
-    assert!(
-        text.contains("gravity       [N·m]     0.0000   29.3945    1.6817  -11.8494"),
-        "{text}"
-    );
+    assert!(out.status.success(), "{}\n{}", text, String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("max error, level 1 (tcp translation [m]): "), "{text}");
+    assert!(text.contains("0 missed (longest run 0), decode errors 0, faults None"), "{text}");
+    assert!(text.contains("packet-in to packet-out latency: p50 "), "{text}");
 }

@@ -59,10 +59,9 @@ impl Krc {
 fn monitor_mode_mirrors_and_sends_no_torque() {
     let (mut s, mut krc) = (session(), Krc::new());
     assert_eq!(s.state(), State::Waiting);
-    for k in 0..50 {
+    for _ in 0..50 {
         let msr = krc.msr();
-        let cmd =
-            s.on_measurement(&msr, k as f64 * 1e-3).expect("every new measurement is answered");
+        let cmd = s.on_measurement(&msr).expect("every new measurement is answered");
         assert_eq!(cmd.header.refl_seq_count, msr.header.send_seq_count, "reflects the counter");
         assert_eq!(cmd.command.flags, CommandFlags::JOINT_IMPEDANCE, "flags fixed");
         assert_eq!(cmd.command.jnt_pos, msr.data.mirror_jnt_pos(), "mirrored");
@@ -74,18 +73,14 @@ fn monitor_mode_mirrors_and_sends_no_torque() {
     assert_eq!(s.state(), State::Monitoring);
     // A duplicate is not answered.
     krc.seq = krc.seq.wrapping_sub(1);
-    assert!(s.on_measurement(&krc.msr(), 0.06).is_none());
+    assert!(s.on_measurement(&krc.msr()).is_none());
     assert_eq!(s.counters().ignored, 1);
 }
 
 #[test]
 fn start_engage_run_and_stop() {
     let (mut s, mut krc) = (session(), Krc::new());
-    let mut t = 0.0;
-    let mut step = |s: &mut Session, krc: &mut Krc| {
-        t += 1e-3;
-        s.on_measurement(&krc.msr(), t).unwrap()
-    };
+    let step = |s: &mut Session, krc: &mut Krc| s.on_measurement(&krc.msr()).unwrap();
     step(&mut s, &mut krc);
     s.request(Request::Start);
     let cmd = step(&mut s, &mut krc);
@@ -140,28 +135,24 @@ fn start_engage_run_and_stop() {
 #[test]
 fn faults_brake_then_refuse_motion_until_recovered() {
     let (mut s, mut krc) = (session(), Krc::new());
-    let mut t = 0.0;
-    s.on_measurement(&krc.msr(), t);
+    s.on_measurement(&krc.msr());
     s.request(Request::Start);
     krc.state = FriState::Command;
     for _ in 0..700 {
-        t += 1e-3;
-        s.on_measurement(&krc.msr(), t);
+        s.on_measurement(&krc.msr());
     }
     assert_eq!(s.state(), State::Running);
     // A NaN in the measurement.
     let mut bad = krc.msr();
     bad.data.msr_jnt_pos[3] = f32::NAN;
-    t += 1e-3;
-    let cmd = s.on_measurement(&bad, t).unwrap();
+    let cmd = s.on_measurement(&bad).unwrap();
     assert!(cmd.check_finite().is_ok(), "never a non-finite value on the wire");
     assert_eq!(s.state(), State::Braking);
     assert_eq!(s.fault(), Some(Fault::NonFiniteInput { field: "data.msr_jnt_pos", index: 3 }));
     // Braking: joint damping only, then friStop; the KRC goes to MON: Faulted.
     let mut asked_stop = false;
     for _ in 0..700 {
-        t += 1e-3;
-        let cmd = s.on_measurement(&krc.msr(), t).unwrap();
+        let cmd = s.on_measurement(&krc.msr()).unwrap();
         if cmd.krl.int_data[15] == krl::STOP {
             asked_stop = true;
             krc.state = FriState::Monitor;
@@ -171,12 +162,10 @@ fn faults_brake_then_refuse_motion_until_recovered() {
     assert_eq!(s.state(), State::Faulted);
     // Start is refused while faulted; recover goes back to Monitoring.
     s.request(Request::Start);
-    t += 1e-3;
-    s.on_measurement(&krc.msr(), t);
+    s.on_measurement(&krc.msr());
     assert_eq!(s.state(), State::Faulted);
     s.request(Request::Recover);
-    t += 1e-3;
-    s.on_measurement(&krc.msr(), t);
+    s.on_measurement(&krc.msr());
     assert_eq!(s.state(), State::Monitoring);
     assert_eq!(s.fault(), None);
 }
@@ -184,27 +173,24 @@ fn faults_brake_then_refuse_motion_until_recovered() {
 #[test]
 fn krc_leaving_command_mode_and_missing_packets_fault() {
     let (mut s, mut krc) = (session(), Krc::new());
-    let mut t = 0.0;
-    s.on_measurement(&krc.msr(), t);
+    s.on_measurement(&krc.msr());
     s.request(Request::Start);
     krc.state = FriState::Command;
     for _ in 0..10 {
-        t += 1e-3;
-        s.on_measurement(&krc.msr(), t);
+        s.on_measurement(&krc.msr());
     }
     krc.power = 0;
-    t += 1e-3;
-    s.on_measurement(&krc.msr(), t);
+    s.on_measurement(&krc.msr());
     assert!(matches!(s.fault(), Some(Fault::KrcLeftCommand { power: 0, .. })), "{:?}", s.fault());
     // A fresh session: a gap of 5 sequence numbers while commanding.
     let (mut s, mut krc) = (session(), Krc::new());
-    s.on_measurement(&krc.msr(), 0.0);
+    s.on_measurement(&krc.msr());
     s.request(Request::Start);
     krc.state = FriState::Command;
-    s.on_measurement(&krc.msr(), 0.001);
-    s.on_measurement(&krc.msr(), 0.002);
+    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr());
     krc.seq = krc.seq.wrapping_add(5);
-    s.on_measurement(&krc.msr(), 0.008);
+    s.on_measurement(&krc.msr());
     assert_eq!(s.fault(), Some(Fault::MissedPackets { missed: 5, allowed: 3 }));
     assert_eq!(s.counters().missed, 5);
 }

@@ -1,6 +1,7 @@
 //! The daemon's configuration file (`config/lwrd.toml`): the controller and its model, the
 //! session's timings and the safety limits, validated before anything runs. The real-time
-//! thread (`[rt]`) and the FRI socket (`[fri]`) sections belong to [`crate::rt`].
+//! thread (`[rt]`) and the FRI socket (`[fri]`) sections are [`crate::rt`]'s structs, read
+//! from the same file.
 //!
 //! ```toml
 //! [controller]
@@ -226,6 +227,12 @@ pub struct DaemonConfig {
     /// `[safety]`.
     #[serde(default)]
     pub safety: SafetySection,
+    /// `[rt]`: the real-time thread.
+    #[serde(default)]
+    pub rt: crate::rt::RtConfig,
+    /// `[fri]`: the FRI socket.
+    #[serde(default)]
+    pub fri: crate::rt::FriSocketConfig,
     /// The file's folder, for relative paths.
     #[serde(skip)]
     pub dir: PathBuf,
@@ -245,7 +252,9 @@ impl DaemonConfig {
         let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
         let mut table: toml::Table =
             toml::from_str(&text).map_err(|e| file(e.message().to_owned()))?;
-        table.retain(|k, _| matches!(k, "controller" | "model" | "session" | "safety"));
+        table.retain(|k, _| {
+            matches!(k, "controller" | "model" | "session" | "safety" | "rt" | "fri")
+        });
         let mut config: Self = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| file(e.message().to_owned()))?;

@@ -3,9 +3,15 @@
 //! against the simulated KRC in process.
 
 mod config;
+mod cycle;
+mod demo;
+mod host;
 mod session;
 
 pub use config::{ConfigError, ControllerSection, DaemonConfig, SafetySection, SessionSection};
+pub use cycle::{CycleRecord, Exit, LoopCommand, LoopEnd, ModelCheck, Status, run};
+pub use demo::{LoopBench, bench_loop, demo, run as run_daemon};
+pub use host::{Daemon, DaemonError};
 
 pub use session::{
     Counters, Fault, GravityCompensation, N, Request, Session, SessionConfig, State, krl,

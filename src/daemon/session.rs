@@ -328,11 +328,30 @@ impl Session {
         self.pending = Some(request);
     }
 
-    /// Starts `trajectory` (offsets about the current desired values) at the next cycle,
-    /// if running; returns the trajectory it replaces (to be dropped off the RT thread).
-    pub fn start_trajectory(&mut self, mut trajectory: Trajectory<N>) -> Option<Trajectory<N>> {
+    /// Starts `trajectory` (offsets about the current desired values) at the next cycle.
+    ///
+    /// # Real-time
+    /// No allocation (a trajectory is a fixed-size value).
+    pub fn start_trajectory(&mut self, mut trajectory: Trajectory<N>) {
         trajectory.base = self.desired;
-        self.trajectory.replace((trajectory, f64::NAN)).map(|(t, _)| t)
+        self.trajectory = Some((trajectory, f64::NAN));
+    }
+
+    /// Whether a trajectory is active, and for how long it has run [s].
+    pub fn trajectory_time(&self) -> Option<f64> {
+        self.trajectory
+            .as_ref()
+            .map(|(_, start)| if start.is_nan() { 0.0 } else { self.last_time - start })
+    }
+
+    /// The robot's time: measurement periods since the first one, gaps included [s].
+    pub fn time(&self) -> f64 {
+        self.last_time
+    }
+
+    /// The period of the measurements [s] (from the datagrams; 1 ms before the first).
+    pub fn period(&self) -> f64 {
+        self.period
     }
 
     fn enter(&mut self, state: State, now: f64) {
@@ -349,14 +368,16 @@ impl Session {
         }
     }
 
-    /// No measurement arrived within the expected time: counts it, and faults after
-    /// `max_missed` in a row while commanding.
+    /// No measurement arrived for `periods` measurement periods: counts them, and faults
+    /// after more than `max_missed` in a row while commanding.
     ///
     /// # Real-time
     /// No allocation.
-    pub fn on_silence(&mut self, now: f64) {
-        self.missed_in_row += 1;
-        self.counters.missed += 1;
+    pub fn on_silence(&mut self, periods: u32) {
+        let now = self.last_time + self.period * f64::from(periods);
+        self.last_time = now;
+        self.missed_in_row = self.missed_in_row.saturating_add(periods);
+        self.counters.missed += u64::from(periods);
         if self.missed_in_row > self.config.max_missed && self.commanding() {
             let (missed, allowed) = (self.missed_in_row, self.config.max_missed);
             self.fail(Fault::MissedPackets { missed, allowed }, now);
@@ -367,12 +388,12 @@ impl Session {
         matches!(self.state, State::Engaging | State::Running | State::Stopping | State::Braking)
     }
 
-    /// The answer to a measurement datagram received at `now` [s] (a monotonic clock), or
+    /// The answer to a measurement datagram, or
     /// `None` for a duplicate or old datagram (which is not answered).
     ///
     /// # Real-time
     /// No allocation, no locks, no system calls.
-    pub fn on_measurement(&mut self, msr: &MsrDatagram, now: f64) -> Option<CmdDatagram> {
+    pub fn on_measurement(&mut self, msr: &MsrDatagram) -> Option<CmdDatagram> {
         let gap = match self.tracker.observe(msr.header.send_seq_count) {
             SeqEvent::Duplicate | SeqEvent::Old { .. } => {
                 self.counters.ignored += 1;
@@ -387,6 +408,8 @@ impl Session {
             self.period = f64::from(msr.interface.desired_msr_sample_time);
         }
         let dt = self.period * f64::from(gap + 1);
+        // The session's clock is the robot's: measurement periods, gaps included.
+        let now = self.last_time + dt;
         self.missed_in_row = 0;
         if gap > self.config.max_missed && self.commanding() {
             self.fail(Fault::MissedPackets { missed: gap, allowed: self.config.max_missed }, now);

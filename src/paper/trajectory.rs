@@ -74,7 +74,7 @@ impl Profile {
 
 /// Desired values over time: a base (the hold values at the desired start configuration)
 /// plus one [`Profile`] per stacked task row; orientation levels keep the base orientation.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Trajectory<const N: usize> {
     /// The values at `t = 0`.
     pub base: Desired<N>,

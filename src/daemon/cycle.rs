@@ -1,0 +1,274 @@
+//! The real-time loop: one iteration per measurement datagram, clocked by the robot.
+//!
+//! 1. Take requests and a new trajectory from the non-RT side (wait-free rings).
+//! 2. `recv` with a timeout; decode and validate (size 916, id 0x2006, finite values).
+//! 3. The session decides the answer (state machine, velocity estimate, trajectory, law,
+//!    safety); encode; answer to the datagram's source.
+//! 4. Record timing; every 100 cycles compare the robot's own `M` and `g` with our model.
+//! 5. Publish the status snapshot and push the cycle record (a full ring drops and counts).
+//!
+//! # Real-time
+//!
+//! After the first cycle nothing in [`run`] allocates, locks or logs; its only system calls
+//! are the socket's `recvfrom`/`sendto` and the monotonic clock.
+
+use super::session::{Counters, Fault, N, Request, Session, State};
+use crate::model::Model;
+use crate::paper::Trajectory;
+use crate::rt::{CycleTimes, FriSocket, PayloadPoll, RecvError, RtEnd, TimingStats};
+use fri_protocol::{CMD_SIZE, FriState, MsrDatagram, Quality};
+use nalgebra::SVector;
+use std::time::{Duration, Instant};
+
+/// What the non-RT side sends the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopCommand {
+    /// A session request (start, stop, recover).
+    Session(Request),
+    /// Leave the loop as soon as the robot is not commanded (after a stop if needed).
+    Shutdown,
+}
+
+/// Our model against the robot's: the largest entry-wise differences of the last check.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ModelCheck {
+    /// max |M_robot − M_ours| [kg·m²] (ours includes the armature).
+    pub mass_matrix: f64,
+    /// max |g_robot − g_ours| [N·m].
+    pub gravity: f64,
+    /// Cycle of the check.
+    pub cycle: u64,
+}
+
+/// The status snapshot the loop publishes every cycle.
+#[derive(Debug, Clone, Copy)]
+pub struct Status {
+    /// Session state.
+    pub state: State,
+    /// The fault, if any.
+    pub fault: Option<Fault>,
+    /// Session counters.
+    pub counters: Counters,
+    /// Timing histograms and misses.
+    pub timing: TimingStats,
+    /// Interface state reported by the robot.
+    pub fri_state: FriState,
+    /// Link quality reported by the robot.
+    pub quality: Quality,
+    /// The robot's last `sendSeqCount`.
+    pub seq: u16,
+    /// Seconds since the loop started.
+    pub time: f64,
+    /// Error norm per level (orientation: the error vector's norm) [m or rad].
+    pub level_error: [f64; N],
+    /// Energy per level [J].
+    pub level_energy: [f64; N],
+    /// Number of levels.
+    pub levels: usize,
+    /// Measured joint positions [rad].
+    pub q: [f64; N],
+    /// Torque sent (`addJntTrq`) [N·m].
+    pub tau_sent: [f32; N],
+    /// Our model against the robot's.
+    pub model_check: ModelCheck,
+    /// Datagrams that did not decode.
+    pub decode_errors: u64,
+    /// Datagrams from other sources, truncated, or failed receives.
+    pub receive_errors: u64,
+    /// Answers that could not be sent.
+    pub send_errors: u64,
+    /// Cycle records dropped (the consumer was too slow).
+    pub records_dropped: u64,
+    /// Time into the active trajectory [s], if any.
+    pub trajectory_time: Option<f64>,
+    /// False once the loop has exited.
+    pub running: bool,
+}
+
+impl Status {
+    /// The status before the first cycle.
+    pub fn initial(period: Duration) -> Self {
+        Self {
+            state: State::Waiting,
+            fault: None,
+            counters: Counters::default(),
+            timing: TimingStats::new(period),
+            fri_state: FriState::Off,
+            quality: Quality::Unacceptable,
+            seq: 0,
+            time: 0.0,
+            level_error: [0.0; N],
+            level_energy: [0.0; N],
+            levels: 0,
+            q: [0.0; N],
+            tau_sent: [0.0; N],
+            model_check: ModelCheck::default(),
+            decode_errors: 0,
+            receive_errors: 0,
+            send_errors: 0,
+            records_dropped: 0,
+            trajectory_time: None,
+            running: true,
+        }
+    }
+}
+
+/// One cycle, for recording.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleRecord {
+    /// Seconds since the loop started.
+    pub time: f64,
+    /// The robot's `sendSeqCount`.
+    pub seq: u16,
+    /// Session state.
+    pub state: State,
+    /// Measured joint positions [rad].
+    pub q: [f64; N],
+    /// Estimated joint velocities [rad/s].
+    pub dq: [f64; N],
+    /// Torque sent (`addJntTrq`) [N·m].
+    pub tau_sent: [f32; N],
+    /// Stacked task errors.
+    pub error: [f64; N],
+    /// Energy per level [J].
+    pub energy: [f64; N],
+    /// Packet-in to packet-out [µs].
+    pub latency_us: f64,
+}
+
+/// The RT end of the loop's channels.
+pub type LoopEnd = RtEnd<LoopCommand, Status, CycleRecord, Trajectory<N>>;
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    /// A [`LoopCommand::Shutdown`] was honoured.
+    Shutdown,
+    /// The non-RT side went away.
+    HostGone,
+}
+
+/// Runs the loop until shutdown. `model` is the daemon's model, for the check against the
+/// robot's.
+///
+/// # Real-time
+/// See the module docs.
+pub fn run(mut socket: FriSocket, mut session: Session, mut end: LoopEnd, model: Model<N>) -> Exit {
+    let start = Instant::now();
+    let mut buf = [0u8; 2048];
+    let mut out = [0u8; CMD_SIZE];
+    let mut status = Status::initial(Duration::from_millis(1));
+    let mut shutdown = false;
+    let timeout = Duration::from_millis(socket.report().receive_timeout_ms.max(1));
+    let exit = loop {
+        while let Some(command) = end.pop_command() {
+            match command {
+                LoopCommand::Session(request) => session.request(request),
+                LoopCommand::Shutdown => shutdown = true,
+            }
+        }
+        if end.poll_payload() == PayloadPoll::Swapped
+            && let Some(trajectory) = end.payload()
+        {
+            session.start_trajectory(*trajectory);
+        }
+        if shutdown {
+            match session.state() {
+                State::Waiting | State::Monitoring | State::Faulted => break Exit::Shutdown,
+                State::Engaging | State::Running => session.request(Request::Stop),
+                State::Starting => session.request(Request::Stop),
+                State::Stopping | State::Braking => {}
+            }
+        }
+        if end.host_gone() {
+            break Exit::HostGone;
+        }
+        match socket.recv(&mut buf) {
+            Ok(received) => {
+                let compute_start = Instant::now();
+                let time = (received.at - start).as_secs_f64();
+                match MsrDatagram::decode(&buf[..received.len]) {
+                    Ok(msr) => {
+                        let Some(cmd) = session.on_measurement(&msr) else { continue };
+                        cmd.encode(&mut out);
+                        let compute_end = Instant::now();
+                        if socket.send_to(&out, received.from).is_err() {
+                            status.send_errors += 1;
+                        }
+                        let sent = Instant::now();
+                        status.timing.record_cycle(CycleTimes {
+                            received: received.at,
+                            compute_start,
+                            compute_end,
+                            sent,
+                        });
+                        observe(&mut status, &session, &msr, &cmd.command.add_jnt_trq, time);
+                        if status.timing.cycles % 100 == 1 {
+                            status.model_check = check_model(&model, &msr, status.timing.cycles);
+                        }
+                        let output = &session.controller().output;
+                        let record = CycleRecord {
+                            time,
+                            seq: msr.header.send_seq_count,
+                            state: session.state(),
+                            q: status.q,
+                            dq: output.dx.into(),
+                            tau_sent: status.tau_sent,
+                            error: output.error.into(),
+                            energy: output.energy,
+                            latency_us: (sent - received.at).as_secs_f64() * 1e6,
+                        };
+                        end.push_record(record);
+                    }
+                    Err(_) => status.decode_errors += 1,
+                }
+            }
+            Err(RecvError::Timeout) => {
+                let periods = (timeout.as_secs_f64() / session.period()).round().max(1.0) as u32;
+                session.on_silence(periods);
+                for _ in 0..periods {
+                    status.timing.record_miss();
+                }
+                status.timing.restart_period();
+            }
+            Err(_) => status.receive_errors += 1,
+        }
+        status.state = session.state();
+        status.fault = session.fault();
+        status.counters = session.counters();
+        status.time = session.time();
+        status.records_dropped = end.records_dropped();
+        status.trajectory_time = session.trajectory_time();
+        end.publish_status(&status);
+    };
+    status.running = false;
+    end.publish_status(&status);
+    exit
+}
+
+/// Copies what the status shows of this cycle.
+fn observe(status: &mut Status, session: &Session, msr: &MsrDatagram, tau: &[f32; N], time: f64) {
+    let output = &session.controller().output;
+    let levels = session.controller().hierarchy().levels();
+    status.levels = levels.len();
+    for (i, level) in levels.iter().enumerate() {
+        status.level_error[i] = output.error.rows(level.offset, level.dim()).norm();
+        status.level_energy[i] = output.energy[i];
+    }
+    status.fri_state = msr.interface.state;
+    status.quality = msr.interface.quality;
+    status.seq = msr.header.send_seq_count;
+    status.q = std::array::from_fn(|k| f64::from(msr.data.msr_jnt_pos[k]));
+    status.tau_sent = *tau;
+    status.time = time;
+}
+
+/// The robot's `massMatrix` and `gravity` against our model at its measured pose.
+fn check_model(model: &Model<N>, msr: &MsrDatagram, cycle: u64) -> ModelCheck {
+    let q = SVector::<f64, N>::from_fn(|k, _| f64::from(msr.data.msr_jnt_pos[k]));
+    let m = model.mass_matrix(&q);
+    let g = model.gravity_torque(&q);
+    let robot_m = msr.data.mass_matrix.to_matrix();
+    let robot_g = SVector::<f64, N>::from_fn(|k, _| f64::from(msr.data.gravity[k]));
+    ModelCheck { mass_matrix: (robot_m - m).abs().max(), gravity: (robot_g - g).abs().max(), cycle }
+}

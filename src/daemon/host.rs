@@ -1,0 +1,154 @@
+//! The non-RT side of a running daemon: it builds everything from the configuration, binds
+//! the socket, starts the RT thread, and then talks to it only through the lock-free
+//! channels (requests and trajectories in, status and cycle records out).
+
+use super::config::{ConfigError, DaemonConfig};
+use super::cycle::{self, CycleRecord, Exit, LoopCommand, Status};
+use super::session::{N, Request, State};
+use crate::paper::Trajectory;
+use crate::rt::{self, FriSocket, HostEnd, RtReport, RtThread};
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+
+/// What can go wrong starting or driving a daemon.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DaemonError {
+    /// The configuration.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The FRI socket.
+    #[error("FRI socket: {0}")]
+    Socket(#[from] rt::SocketError),
+    /// The RT thread could not be set up as configured.
+    #[error("real-time thread: {0}")]
+    Rt(#[from] rt::RtError),
+    /// The channels (a capacity out of range).
+    #[error("channels: {0}")]
+    Channels(#[from] rt::ConfigError),
+    /// A request ring was full.
+    #[error("the real-time thread does not take requests (ring full)")]
+    Busy,
+    /// Waiting for a state timed out.
+    #[error("timed out after {seconds} s waiting for {what}; state {state:?}, fault {fault:?}")]
+    Timeout {
+        /// What was awaited.
+        what: &'static str,
+        /// How long [s].
+        seconds: f64,
+        /// The state then.
+        state: State,
+        /// The fault then.
+        fault: Option<super::Fault>,
+    },
+    /// The RT thread panicked.
+    #[error("the real-time thread panicked")]
+    Panicked,
+}
+
+/// A running daemon (the non-RT side's handle).
+#[derive(Debug)]
+pub struct Daemon {
+    host: HostEnd<LoopCommand, Status, CycleRecord, Trajectory<N>>,
+    thread: RtThread<Exit>,
+    local: SocketAddr,
+}
+
+impl Daemon {
+    /// Builds the session from `config`, binds the FRI socket, starts the RT thread.
+    ///
+    /// # Errors
+    /// [`DaemonError`] naming what failed; nothing keeps running then.
+    pub fn spawn(config: &DaemonConfig) -> Result<Self, DaemonError> {
+        let (model, session) = config.build()?;
+        let socket = FriSocket::bind(&config.fri)?;
+        let local = socket.local_addr();
+        let (end, host) =
+            rt::rt_channels(&config.rt.queues, &Status::initial(Duration::from_millis(1)))?;
+        let thread =
+            rt::spawn("lwrd-rt", &config.rt, move || cycle::run(socket, session, end, model))?;
+        Ok(Self { host, thread, local })
+    }
+
+    /// The FRI socket's local address (the port the robot sends to).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local
+    }
+
+    /// What the RT thread's set-up achieved (policy, priority, memory lock, warnings).
+    pub fn rt_report(&self) -> &RtReport {
+        self.thread.report()
+    }
+
+    /// Queues a session request.
+    ///
+    /// # Errors
+    /// [`DaemonError::Busy`] if the request ring is full.
+    pub fn request(&mut self, request: Request) -> Result<(), DaemonError> {
+        self.host.push_command(LoopCommand::Session(request)).map_err(|_| DaemonError::Busy)
+    }
+
+    /// Hands a trajectory (offsets about the current pose) to the RT thread, and drops the
+    /// ones it handed back.
+    ///
+    /// # Errors
+    /// [`DaemonError::Busy`] if the payload ring is full.
+    pub fn start_trajectory(&mut self, trajectory: Trajectory<N>) -> Result<(), DaemonError> {
+        self.host.drop_returned();
+        self.host.send_payload(Box::new(trajectory)).map_err(|_| DaemonError::Busy)
+    }
+
+    /// The latest status snapshot.
+    pub fn status(&mut self) -> Status {
+        *self.host.status()
+    }
+
+    /// Takes the cycle records waiting.
+    pub fn drain_records(&mut self, f: impl FnMut(CycleRecord)) -> usize {
+        self.host.drain_records(f)
+    }
+
+    /// Polls the status until `done` holds, for at most `timeout`, draining records into
+    /// `records`.
+    ///
+    /// # Errors
+    /// [`DaemonError::Timeout`] with the state and fault at the end.
+    pub fn wait_for(
+        &mut self,
+        what: &'static str,
+        timeout: Duration,
+        mut records: impl FnMut(CycleRecord),
+        mut done: impl FnMut(&Status) -> bool,
+    ) -> Result<Status, DaemonError> {
+        let start = Instant::now();
+        loop {
+            self.host.drain_records(&mut records);
+            let status = self.status();
+            if done(&status) {
+                return Ok(status);
+            }
+            if start.elapsed() > timeout || !status.running {
+                return Err(DaemonError::Timeout {
+                    what,
+                    seconds: start.elapsed().as_secs_f64(),
+                    state: status.state,
+                    fault: status.fault,
+                });
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Asks the loop to stop commanding (blend out, `friStop`) and leave; waits for it.
+    ///
+    /// # Errors
+    /// [`DaemonError::Panicked`] if the RT thread panicked.
+    pub fn shutdown(mut self) -> Result<(Exit, Status), DaemonError> {
+        while self.host.push_command(LoopCommand::Shutdown).is_err() {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let exit = self.thread.join().map_err(|_| DaemonError::Panicked)?;
+        self.host.drop_returned();
+        Ok((exit, *self.host.status()))
+    }
+}
