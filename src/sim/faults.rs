@@ -224,11 +224,13 @@ pub enum Direction {
     Cmd,
 }
 
-/// One datagram, held by value.
+/// One datagram, held by value, with a tag the caller gave it (the peer: the measurement's
+/// own sequence number, which survives corruption of the bytes).
 #[derive(Clone, Copy)]
 pub struct Packet {
     len: usize,
     bytes: [u8; MAX_DATAGRAM],
+    tag: u64,
 }
 
 impl std::fmt::Debug for Packet {
@@ -238,12 +240,17 @@ impl std::fmt::Debug for Packet {
 }
 
 impl Packet {
-    /// A copy of `bytes` (truncated to [`MAX_DATAGRAM`]).
-    pub fn new(bytes: &[u8]) -> Self {
+    /// A copy of `bytes` (truncated to [`MAX_DATAGRAM`]) with `tag`.
+    pub fn new(bytes: &[u8], tag: u64) -> Self {
         let len = bytes.len().min(MAX_DATAGRAM);
         let mut buf = [0u8; MAX_DATAGRAM];
         buf[..len].copy_from_slice(&bytes[..len]);
-        Self { len, bytes: buf }
+        Self { len, bytes: buf, tag }
+    }
+
+    /// The tag given to [`FaultInjector::push`].
+    pub fn tag(&self) -> u64 {
+        self.tag
     }
 
     /// The bytes.
@@ -302,7 +309,7 @@ impl Link {
         self.queue.insert(at, (release, packet));
     }
 
-    fn push(&mut self, bytes: &[u8], now: f64, cut: bool) {
+    fn push(&mut self, bytes: &[u8], tag: u64, now: f64, cut: bool) {
         self.stats.pushed += 1;
         // The same draws for every datagram, whatever happens to it.
         let u_loss: f64 = self.rng.random();
@@ -327,7 +334,7 @@ impl Link {
             self.stats.bursts += 1;
             return;
         }
-        let mut packet = Packet::new(bytes);
+        let mut packet = Packet::new(bytes, tag);
         if u_corrupt < f.corrupt && packet.len > 0 {
             let [start, end] = f.corrupt_range.unwrap_or([0, packet.len]);
             let end = end.min(packet.len);
@@ -408,10 +415,11 @@ impl FaultInjector {
         self.cuts.iter().any(|c| c.at_ms <= ms && ms < c.at_ms + c.duration_ms)
     }
 
-    /// Hands in a datagram at time `now` \[s\].
-    pub fn push(&mut self, direction: Direction, bytes: &[u8], now: f64) {
+    /// Hands in a datagram at time `now` \[s\], with a `tag` that comes back with it
+    /// ([`Packet::tag`]).
+    pub fn push(&mut self, direction: Direction, bytes: &[u8], tag: u64, now: f64) {
         let cut = self.in_cut(now);
-        self.link(direction).push(bytes, now, cut);
+        self.link(direction).push(bytes, tag, now, cut);
     }
 
     /// The next datagram due at or before `until` \[s\], with its release time.
@@ -454,7 +462,7 @@ mod tests {
         let mut out = Vec::new();
         for k in 0..n {
             let t = k as f64 * 1e-3;
-            inj.push(Direction::Msr, &(k as u32).to_le_bytes(), t);
+            inj.push(Direction::Msr, &(k as u32).to_le_bytes(), k as u64, t);
             while let Some((p, _)) = inj.pop_due(Direction::Msr, t) {
                 out.push(p.as_slice().to_vec());
             }

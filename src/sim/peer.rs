@@ -15,9 +15,11 @@
 //!   `timeout_ms` of wall clock). Simulated time advances one period per cycle; latencies are
 //!   simulated (the injected delays; a prompt answer has latency 0), so for a given seed and
 //!   a deterministic remote the datagram stream is the same, byte for byte, on every run
-//!   ([`Summary::digest`]). In a cycle the peer waits only if this cycle's measurement went
-//!   out; it stops waiting when a datagram reflecting it arrives, whatever the injector then
-//!   does to it, so injected faults cost no wall time.
+//!   ([`Summary::digest`]). In a cycle the peer waits for the answers to the measurements
+//!   it put on the wire that are newer than every one before (a remote such as the daemon
+//!   ignores old ones and duplicates), and stops waiting for each when a datagram reflecting
+//!   it arrives, whatever the injector then does to it: injected faults cost no wall time.
+//!   Answers to old measurements are taken when they come, before the next expected one.
 //!
 //! # Addresses
 //!
@@ -39,7 +41,7 @@ use crate::model::{Model, ModelConfig, ModelError};
 use crate::sim::faults::{Direction, FaultConfig, FaultError, FaultInjector, LinkStats};
 use crate::sim::krc::{Check, Krc, KrcConfig, KrcError, KrcEvent, PerJoint, QualityLevel};
 use crate::sim::{Friction, Load, Plant, ScheduledLoad, Sensor, SensorConfig, SimError};
-use fri_protocol::{ControlStrategy, FriState, Quality};
+use fri_protocol::{ControlStrategy, FriState, Quality, seq_diff};
 use nalgebra::{SVector, Vector3};
 use serde::Deserialize;
 use std::io::ErrorKind;
@@ -721,6 +723,12 @@ impl Peer {
             addr: local,
             source,
         })?;
+        // Waits are ppoll's (see `recv`); a read never blocks.
+        socket.set_nonblocking(true).map_err(|source| PeerError::Io {
+            what: "cannot configure",
+            addr: local,
+            source,
+        })?;
         let summary = Summary {
             cycles: 0,
             sim_time: 0.0,
@@ -810,10 +818,30 @@ impl Peer {
     /// Receives one datagram with `timeout`; `Ok(None)` on timeout. Datagrams from other
     /// addresses are counted and skipped (`Ok(Some(0))` is an empty datagram).
     fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<Option<usize>, PeerError> {
+        // SO_RCVTIMEO counts in scheduler ticks (4 ms at HZ = 250), far too coarse for a
+        // 1 ms cycle: wait with ppoll(2), whose timeout is a high-resolution timer, then read.
         let timeout = timeout.max(Duration::from_micros(1));
-        let io =
-            |source| PeerError::Io { what: "cannot receive on", addr: self.config.local, source };
-        self.socket.set_read_timeout(Some(timeout)).map_err(io)?;
+        let mut fd = libc::pollfd {
+            fd: std::os::fd::AsRawFd::as_raw_fd(&self.socket),
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs() as libc::time_t,
+            tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let ready = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
+        if ready == 0 {
+            return Ok(None);
+        }
+        if ready < 0 {
+            let source = std::io::Error::last_os_error();
+            if source.kind() == ErrorKind::Interrupted {
+                return Ok(None);
+            }
+            return Err(PeerError::Io { what: "cannot wait on", addr: self.config.local, source });
+        }
         match self.socket.recv_from(buf) {
             Ok((n, from)) if from.ip() == self.config.remote.ip() => {
                 self.summary.received += 1;
@@ -902,49 +930,61 @@ impl Peer {
         let period = self.krc.period();
         let timeout = Duration::from_millis(u64::from(self.config.timeout_ms));
         let mut buf = [0u8; 2048];
+        // The newest measurement put on the wire (its own sequence number), and the last one
+        // built: a remote answers measurements newer than all before (the daemon ignores
+        // old ones and duplicates), so those are the answers to wait for.
+        let mut newest_sent: Option<u16> = None;
+        let mut last_built: Option<u16> = None;
+        let mut expected: Vec<(u16, f64)> = Vec::with_capacity(8);
         while !self.done(stop) {
             self.start_of_cycle();
             let t = self.krc.time();
             let deadline = t + period;
-            let current = self.krc.measurement().map(|msr| {
-                self.injector.push(Direction::Msr, &msr.to_bytes(), t);
-                msr.header.send_seq_count
-            });
-            let mut sent_at = None;
+            if let Some(msr) = self.krc.measurement() {
+                let seq = msr.header.send_seq_count;
+                if last_built.is_some_and(|last| seq != last.wrapping_add(1)) {
+                    newest_sent = None; // the controller's counter restarted
+                }
+                last_built = Some(seq);
+                self.injector.push(Direction::Msr, &msr.to_bytes(), u64::from(seq), t);
+            }
+            expected.clear();
             while let Some((packet, release)) = self.injector.pop_due(Direction::Msr, deadline) {
                 self.send(packet.as_slice())?;
-                if sent_at.is_none() && current.is_some() && seq_of(packet.as_slice()) == current {
-                    sent_at = Some(release);
+                let seq = packet.tag() as u16;
+                if newest_sent.is_none_or(|n| seq_diff(seq, n) > 0) {
+                    newest_sent = Some(seq);
+                    if let Some(wire_seq) = seq_of(packet.as_slice()) {
+                        expected.push((wire_seq, release));
+                    }
                 }
             }
-            if let (Some(seq), Some(sent_at)) = (current, sent_at) {
-                let wait_until = Instant::now() + timeout;
-                loop {
-                    let left = wait_until.saturating_duration_since(Instant::now());
-                    if left.is_zero() {
-                        self.summary.timeouts += 1;
-                        if !self.silent_logged {
-                            self.silent_logged = true;
-                            self.log(
-                                t,
-                                format_args!(
-                                    "no answer within {} ms (lockstep)",
-                                    timeout.as_millis()
-                                ),
-                            );
-                        }
-                        break;
+            let wait_until = Instant::now() + timeout;
+            while !expected.is_empty() {
+                let left = wait_until.saturating_duration_since(Instant::now());
+                if left.is_zero() {
+                    self.summary.timeouts += 1;
+                    if !self.silent_logged {
+                        self.silent_logged = true;
+                        let ms = timeout.as_millis();
+                        self.log(t, format_args!("no answer within {ms} ms (lockstep)"));
                     }
-                    let Some(n) = self.recv(&mut buf, left)? else { continue };
-                    let bytes = &buf[..n];
-                    self.injector.push(Direction::Cmd, bytes, sent_at);
-                    if refl_of(bytes) == Some(seq) {
+                    break;
+                }
+                let Some(n) = self.recv(&mut buf, left)? else { continue };
+                let bytes = &buf[..n];
+                let refl = refl_of(bytes);
+                match expected.iter().position(|(seq, _)| Some(*seq) == refl) {
+                    Some(i) => {
+                        // Answered at once in simulated time: at the measurement's arrival.
+                        let (_, sent_at) = expected.swap_remove(i);
+                        self.injector.push(Direction::Cmd, bytes, 0, sent_at);
                         if self.silent_logged {
                             self.silent_logged = false;
                             self.log(t, "answers again");
                         }
-                        break;
                     }
+                    None => self.injector.push(Direction::Cmd, bytes, 0, t),
                 }
             }
             while let Some((packet, release)) = self.injector.pop_due(Direction::Cmd, deadline) {
@@ -973,7 +1013,8 @@ impl Peer {
             self.start_of_cycle();
             let sent_at = secs(Instant::now());
             if let Some(msr) = self.krc.measurement() {
-                self.injector.push(Direction::Msr, &msr.to_bytes(), sent_at);
+                let seq = u64::from(msr.header.send_seq_count);
+                self.injector.push(Direction::Msr, &msr.to_bytes(), seq, sent_at);
             }
             loop {
                 let now = Instant::now();
@@ -999,7 +1040,7 @@ impl Peer {
                 }
                 if let Some(n) = self.recv(&mut buf, wait)? {
                     let arrived = secs(Instant::now());
-                    self.injector.push(Direction::Cmd, &buf[..n], arrived);
+                    self.injector.push(Direction::Cmd, &buf[..n], 0, arrived);
                 }
             }
             self.end_of_cycle()?;
