@@ -21,6 +21,27 @@ use std::time::{Duration, Instant};
 
 type Result<T> = std::result::Result<T, Box<dyn Error>>;
 
+/// Runs the simulated KRC on its own thread, at a real-time priority just below the
+/// daemon's when the machine grants one (a KRC is a real-time controller too; on a loaded
+/// 2-core VM a normal thread misses cycles).
+fn spawn_peer(
+    mut peer: Peer,
+    stop: Arc<AtomicBool>,
+    daemon_priority: u8,
+) -> std::thread::JoinHandle<std::result::Result<Summary, crate::sim::peer::PeerError>> {
+    std::thread::spawn(move || {
+        let config = crate::rt::RtConfig {
+            priority: daemon_priority.saturating_sub(1).max(1),
+            lock_memory: false,
+            prefault_stack_bytes: 0,
+            require_rt: false,
+            ..crate::rt::RtConfig::default()
+        };
+        let _ = crate::rt::configure_current_thread(&config);
+        peer.run(&stop)
+    })
+}
+
 fn line(status: &Status) -> String {
     let errors: Vec<String> =
         (0..status.levels).map(|i| format!("{:.2e}", status.level_error[i])).collect();
@@ -68,11 +89,10 @@ pub fn demo(daemon_config: &Path, sim_config: &Path, lockstep: bool, duration: f
         quiet: true,
         ..Overrides::default()
     });
-    let mut peer = Peer::new(&sim)?;
+    let peer = Peer::new(&sim)?;
     println!("simulated KRC on {} ({clock:?} clock), {}", peer.local_addr()?, sim_config.display());
     let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    let peer = std::thread::spawn(move || peer.run(&flag));
+    let peer = spawn_peer(peer, Arc::clone(&stop), config.rt.priority);
 
     let outcome = drive(&mut daemon, duration);
     let (_, last) = daemon.shutdown()?;
@@ -261,10 +281,9 @@ pub fn bench_loop(daemon_config: &Path, sim_config: &Path, seconds: f64) -> Resu
         quiet: true,
         ..Overrides::default()
     });
-    let mut peer = Peer::new(&sim)?;
+    let peer = Peer::new(&sim)?;
     let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    let peer = std::thread::spawn(move || peer.run(&flag));
+    let peer = spawn_peer(peer, Arc::clone(&stop), config.rt.priority);
     let measured = (|| -> Result<(Status, Status)> {
         let long = Duration::from_secs(60);
         daemon.wait_for("monitor mode", long, |_| {}, |s| s.state == State::Monitoring)?;

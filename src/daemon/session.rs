@@ -127,12 +127,14 @@ pub enum Fault {
         allowed: u32,
     },
     /// The KRC left CMD (or cut the drives) while we were commanding.
-    #[error("the KRC left command mode (state {state:?}, power {power:#x})")]
+    #[error("the KRC left command mode (state {state:?}, power {power:#x}, KRL error code {code})")]
     KrcLeftCommand {
         /// The interface state it reported.
         state: FriState,
         /// Its drive power bits.
         power: u16,
+        /// The KRL program's error code (`msr.krl.intData[strategy_index]`, 0: none).
+        code: i32,
     },
     /// The link quality fell below the minimum while commanding.
     #[error("FRI quality {quality:?} below the minimum {minimum:?}")]
@@ -471,8 +473,11 @@ impl Session {
                 self.enter(State::Monitoring, now);
             }
             State::Engaging | State::Running | State::Stopping if !in_cmd => {
-                let fault =
-                    Fault::KrcLeftCommand { state: msr.interface.state, power: msr.robot.power };
+                let fault = Fault::KrcLeftCommand {
+                    state: msr.interface.state,
+                    power: msr.robot.power,
+                    code: msr.krl.int_data[self.config.strategy_index],
+                };
                 self.fail(fault, now);
             }
             // Nothing to brake with outside CMD: the KRC holds the robot itself.
