@@ -10,7 +10,8 @@
 //!   `start + (k + 1) T`; the latency is measured on the wall clock from the send. An answer
 //!   after the deadline is received in the next cycle, reflects an older measurement and so
 //!   counts as a miss, as on the KRC. A cycle that starts more than half a period late is
-//!   counted as an overrun.
+//!   counted as an overrun; more than ten periods late (the process was stalled), the
+//!   schedule starts again from now instead of catching up with a burst.
 //! - **`lockstep`**: the next measurement as soon as the answer has arrived (or after
 //!   `timeout_ms` of wall clock). Simulated time advances one period per cycle; latencies are
 //!   simulated (the injected delays; a prompt answer has latency 0), so for a given seed and
@@ -53,7 +54,7 @@ use std::time::{Duration, Instant};
 /// Joints of the LWR.
 const N: usize = 7;
 
-/// The default start pose of the plant [rad]: the Dietrich & Ott start pose.
+/// The default start pose of the plant \[rad\]: the Dietrich & Ott start pose.
 pub const START_POSE: [f64; N] = [-0.7, -0.554, 0.22, 1.45, -0.24, -1.1, 0.4];
 
 /// What can go wrong in the peer.
@@ -999,17 +1000,31 @@ impl Peer {
         let period = Duration::from_micros(u64::from(self.config.period_ms) * 1000);
         let secs = |at: Instant| at.saturating_duration_since(start).as_secs_f64();
         let mut buf = [0u8; 2048];
-        let first_cycle = self.krc.cycle();
+        // The schedule: cycle `first_cycle` starts at `anchor`.
+        let (mut anchor, mut first_cycle) = (start, self.krc.cycle());
         while !self.done(stop) {
             let k = u32::try_from(self.krc.cycle() - first_cycle).unwrap_or(u32::MAX);
-            let begin = start + period * k;
-            let deadline = begin + period;
+            let mut begin = anchor + period * k;
             let now = Instant::now();
             if now < begin {
                 std::thread::sleep(begin - now);
+            } else if now > begin + period * 10 {
+                // Stalled (suspended, starved): start the schedule again rather than send a
+                // burst of cycles to catch up, which no controller does.
+                let behind = now - begin;
+                self.summary.overruns += 1;
+                self.log(
+                    self.krc.time(),
+                    format_args!(
+                        "timer {:.1} ms behind: schedule restarted",
+                        behind.as_secs_f64() * 1e3
+                    ),
+                );
+                (anchor, first_cycle, begin) = (now, self.krc.cycle(), now);
             } else if now > begin + period / 2 {
                 self.summary.overruns += 1;
             }
+            let deadline = begin + period;
             self.start_of_cycle();
             let sent_at = secs(Instant::now());
             if let Some(msr) = self.krc.measurement() {
