@@ -11,11 +11,16 @@ use lwrd::daemon::{Fault, Request, Session, SessionConfig, State, krl};
 use lwrd::model::{Model, ModelConfig};
 
 fn session() -> Session {
+    session_with(|_| {})
+}
+
+fn session_with(change: impl FnOnce(&mut SessionConfig)) -> Session {
     let config = HierarchyConfig::load(&repo_path("config/hierarchy-lwr.toml")).unwrap();
     let model: Model<7> =
         ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
     let hierarchy = Hierarchy::new(&config, &model).unwrap();
-    let defaults = SessionConfig::defaults(&model);
+    let mut defaults = SessionConfig::defaults(&model);
+    change(&mut defaults);
     Session::new(
         defaults,
         Controller::new(model, hierarchy, Law::default()),
@@ -193,4 +198,75 @@ fn krc_leaving_command_mode_and_missing_packets_fault() {
     s.on_measurement(&krc.msr());
     assert_eq!(s.fault(), Some(Fault::MissedPackets { missed: 5, allowed: 3 }));
     assert_eq!(s.counters().missed, 5);
+}
+
+/// Engages a session against the scripted KRC and runs it until Running.
+fn running(mut s: Session) -> (Session, Krc) {
+    let mut krc = Krc::new();
+    s.on_measurement(&krc.msr());
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    for _ in 0..700 {
+        s.on_measurement(&krc.msr());
+    }
+    assert_eq!(s.state(), State::Running, "{:?}", s.fault());
+    (s, krc)
+}
+
+#[test]
+fn each_guard_faults_with_its_numbers() {
+    // Task-error bound on level 1: the robot is pushed slowly (0.5 rad/s on joint 1) away
+    // from the latched pose until the TCP is more than 1 cm off.
+    let (mut s, mut krc) = running(session_with(|c| c.task_error_bound[0] = 0.01));
+    for _ in 0..200 {
+        krc.q[0] += 0.0005;
+        s.on_measurement(&krc.msr());
+    }
+    assert!(
+        matches!(s.fault(), Some(Fault::TaskError { level: 1, bound: 0.01, .. })),
+        "{:?}",
+        s.fault()
+    );
+    // Position margin: joint 4 at 0.03 rad from its limit of 120°.
+    let (mut s, mut krc) = running(session());
+    krc.q[3] = (120f32.to_radians()) - 0.03;
+    s.on_measurement(&krc.msr());
+    assert!(matches!(s.fault(), Some(Fault::PositionLimit { joint: 3, .. })), "{:?}", s.fault());
+    // Velocity guard: a jump of 0.01 rad in one millisecond is 10 rad/s.
+    let (mut s, mut krc) = running(session());
+    krc.q[5] += 0.01;
+    s.on_measurement(&krc.msr());
+    assert!(matches!(s.fault(), Some(Fault::VelocityLimit { joint: 5, .. })), "{:?}", s.fault());
+    // Quality below OK while commanding.
+    let (mut s, mut krc) = running(session());
+    krc.quality = Quality::Bad;
+    s.on_measurement(&krc.msr());
+    assert_eq!(s.fault(), Some(Fault::Quality { quality: Quality::Bad, minimum: Quality::Ok }));
+}
+
+#[test]
+fn torques_are_saturated_and_rate_limited_and_counted() {
+    let (mut s, mut krc) = running(session_with(|c| {
+        c.torque_limit = nalgebra::SVector::from_element(0.5);
+        c.torque_rate_limit = 100.0;
+    }));
+    // A growing error (0.5 rad/s on joint 2): the law soon asks for more than 0.5 N·m.
+    let mut last = s.on_measurement(&krc.msr()).unwrap().command.add_jnt_trq;
+    for _ in 0..100 {
+        krc.q[1] += 0.0005;
+        let cmd = s.on_measurement(&krc.msr()).unwrap();
+        for k in 0..7 {
+            assert!(cmd.command.add_jnt_trq[k].abs() <= 0.5 + 1e-6, "saturated");
+            assert!(
+                (cmd.command.add_jnt_trq[k] - last[k]).abs() <= 0.1 + 1e-5,
+                "at most 100 N·m/s × 1 ms per cycle"
+            );
+        }
+        last = cmd.command.add_jnt_trq;
+    }
+    assert!(
+        s.counters().torque_saturated > 0 && s.counters().rate_limited > 0,
+        "{:?}",
+        s.counters()
+    );
 }

@@ -1,0 +1,69 @@
+//! 10 000 steady cycles of the FRI session allocate nothing: engaged, tracking experiment
+//! #1's motion, answering a scripted KRC, with the encode of every answer. (The loop around
+//! it adds only the socket calls and wait-free rings, whose RT side `tests/rt_no_alloc.rs`
+//! checks.)
+
+mod common;
+
+use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, violation_count};
+use common::repo_path;
+use fri_protocol::{CMD_SIZE, ControlStrategy, FriState, Header, MsrDatagram, Quality};
+use lwrd::daemon::{DaemonConfig, Request, State};
+use std::hint::black_box;
+
+#[global_allocator]
+static ALLOCATOR: AllocDisabler = AllocDisabler;
+
+#[test]
+fn steady_cycles_do_not_allocate() {
+    let mut config = DaemonConfig::load(&repo_path("config/lwrd.toml")).unwrap();
+    // The scripted KRC does not follow the motion: no task-error bounds here.
+    config.safety.task_error_bound.clear();
+    let (_, mut session) = config.build().unwrap();
+    let setup = lwrd::paper::Setup::new(&repo_path("config")).unwrap();
+    let trajectory = lwrd::paper::lwr_exp1(&setup, false, 12.0).unwrap()[0].trajectory;
+    let q0: [f32; 7] = [-0.7, -0.554, 0.22, 1.45, -0.24, -1.1, 0.4];
+    let mut msr = MsrDatagram { header: Header::msr(0, 0), ..MsrDatagram::default() };
+    msr.interface.state = FriState::Monitor;
+    msr.interface.quality = Quality::Perfect;
+    msr.interface.desired_msr_sample_time = 0.001;
+    msr.robot.power = 0x7F;
+    msr.robot.control = ControlStrategy::JointImpedance;
+    msr.data.msr_jnt_pos = q0;
+    msr.data.cmd_jnt_pos = q0;
+    let mut seq = 0u16;
+    let mut next = |msr: &mut MsrDatagram, k: usize| {
+        seq = seq.wrapping_add(1);
+        msr.header.send_seq_count = seq;
+        // A slow sway so that the controller has something to do.
+        for j in 0..7 {
+            msr.data.msr_jnt_pos[j] = q0[j] + 0.01 * ((k as f32) * 1e-3 * (1.0 + j as f32)).sin();
+        }
+    };
+    // Warm-up, which may allocate: engage and start the motion.
+    for k in 0..10 {
+        next(&mut msr, k);
+        session.on_measurement(&msr);
+    }
+    session.request(Request::Start);
+    msr.interface.state = FriState::Command;
+    for k in 10..800 {
+        next(&mut msr, k);
+        session.on_measurement(&msr);
+    }
+    assert_eq!(session.state(), State::Running);
+    session.start_trajectory(trajectory);
+    let mut out = [0u8; CMD_SIZE];
+    reset_violation_count();
+    assert_no_alloc(|| {
+        for k in 800..10_800 {
+            next(&mut msr, k);
+            let cmd = session.on_measurement(black_box(&msr)).expect("answered");
+            cmd.encode(&mut out);
+            black_box(&out);
+        }
+    });
+    assert_eq!(violation_count(), 0, "the session allocated");
+    assert_eq!(session.state(), State::Running, "{:?}", session.fault());
+    assert_eq!(session.counters().cycles, 10_800);
+}
