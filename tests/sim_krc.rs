@@ -768,6 +768,15 @@ fn configuration_errors_name_the_key() {
     assert!(e.contains("krc.quality.ok"), "{e}");
     let e = err(&|c| c.krc.monitor.stiffness = lwrd::sim::krc::PerJoint::PerJoint(vec![1.0; 3]));
     assert!(e.contains("krc.monitor.stiffness"), "{e}");
+    // Any key can be set from the command line (`--set`), with the same checks.
+    let path = repo_path("config/sim.toml");
+    let sets =
+        ["krc.checks.speed_limit.max_deviation=0.05".to_owned(), "peer.clock=lockstep".to_owned()];
+    let c = SimConfig::load_with(&path, &sets).unwrap();
+    assert_eq!(c.krc.checks.speed_limit.max_deviation, 0.05);
+    assert_eq!(c.peer.clock, lwrd::sim::peer::Clock::Lockstep, "a bare word is a string");
+    let e = SimConfig::load_with(&path, &["krc.handshake.start_cycle=5".to_owned()]).unwrap_err();
+    assert!(e.to_string().contains("start_cycle"), "{e}");
     let text = std::fs::read_to_string(repo_path("config/sim.toml")).unwrap();
     let bad = text.replace("period_ms = 1 ", "period_msec = 1 ");
     let e = SimConfig::from_toml_str(&bad, &repo_path("config")).unwrap_err().to_string();

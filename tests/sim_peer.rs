@@ -525,6 +525,8 @@ fn the_command_line_runs_the_peer() {
         "0.01",
         "--seed",
         "9",
+        "--set",
+        "krc.temperature.ambient=25.0",
     ]);
     let rec = remote.finish();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -534,6 +536,8 @@ fn the_command_line_runs_the_peer() {
     assert!(stdout.contains("digest"), "{stdout}");
     assert!(stderr.contains("Monitor -> Command"), "the log: {stderr}");
     assert!(rec.datagrams.len() > 280);
+    let first = rec.decoded()[0].1;
+    assert_eq!(first.robot.temperature[0], 25.0, "--set reached the emulator");
 
     let out = lwrd(&["sim-peer", "--period", "0", "--clock", "lockstep"]);
     assert!(!out.status.success());
@@ -541,7 +545,9 @@ fn the_command_line_runs_the_peer() {
     assert!(stderr.contains("peer.period_ms") && stderr.contains('0'), "{stderr}");
     let out = lwrd(&["sim-peer", "--help"]);
     let help = String::from_utf8_lossy(&out.stdout);
-    for flag in ["--remote", "--period", "--clock", "--seed", "--cycles", "--loss", "--delay-ms"] {
+    for flag in
+        ["--remote", "--period", "--clock", "--seed", "--cycles", "--loss", "--delay-ms", "--set"]
+    {
         assert!(help.contains(flag), "{flag} in --help");
     }
 }

@@ -289,15 +289,45 @@ impl SimConfig {
         })
     }
 
+    /// Reads a configuration file with `KEY=VALUE` settings applied on top (`--set`): any
+    /// key of the file, dotted (`krc.checks.speed_limit.max_deviation=0.05`), the value in
+    /// TOML syntax (a bare word is taken as a string).
+    ///
+    /// # Errors
+    /// [`PeerError::Config`] for a file that does not parse or a setting that does not fit
+    /// (naming it), [`PeerError::BadSetting`] for a malformed `KEY=VALUE`.
+    pub fn load_with(path: &Path, sets: &[String]) -> Result<Self, PeerError> {
+        if sets.is_empty() {
+            return Self::load(path);
+        }
+        let config_error = |message: String| PeerError::Config { path: path.to_owned(), message };
+        let text =
+            std::fs::read_to_string(path).map_err(|e| config_error(format!("cannot read: {e}")))?;
+        let mut table: toml::Table =
+            text.parse().map_err(|e: toml::de::Error| config_error(e.to_string()))?;
+        for set in sets {
+            apply_set(&mut table, set)?;
+        }
+        let config: Self = table.try_into().map_err(|e: toml::de::Error| {
+            config_error(format!("with --set {}: {}", sets.join(" --set "), e.message()))
+        })?;
+        Ok(config.resolve_paths(path.parent().unwrap_or(Path::new("."))))
+    }
+
     /// Parses a configuration; relative paths are taken relative to `dir`.
     ///
     /// # Errors
     /// [`PeerError::Config`] with the parser's message (key, line, column).
     pub fn from_toml_str(text: &str, dir: &Path) -> Result<Self, PeerError> {
-        let mut config: Self = toml::from_str(text).map_err(|e| PeerError::Config {
+        let config: Self = toml::from_str(text).map_err(|e| PeerError::Config {
             path: PathBuf::from("<toml>"),
             message: e.to_string().trim_end().to_owned(),
         })?;
+        Ok(config.resolve_paths(dir))
+    }
+
+    fn resolve_paths(mut self, dir: &Path) -> Self {
+        let config = &mut self;
         if config.model.urdf.is_relative() {
             config.model.urdf = dir.join(&config.model.urdf);
         }
@@ -306,7 +336,7 @@ impl SimConfig {
         {
             config.krc.gravity_model = Some(dir.join(g));
         }
-        Ok(config)
+        self
     }
 
     /// Applies the command-line overrides.
@@ -492,14 +522,47 @@ impl SimConfig {
     }
 }
 
+/// Sets the dotted `KEY` of `KEY=VALUE` in `table`, creating tables on the way.
+fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), PeerError> {
+    let malformed = |reason: &str| bad("--set", set, reason);
+    let (key, value) = set.split_once('=').ok_or_else(|| malformed("needs KEY=VALUE"))?;
+    let (key, value) = (key.trim(), value.trim());
+    let value = format!("v = {value}")
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_owned()));
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(malformed("the key must be dotted names, e.g. peer.period_ms"));
+    }
+    let (last, path) = parts.split_last().ok_or_else(|| malformed("empty key"))?;
+    let mut current = table;
+    for part in path {
+        let entry = current
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        current =
+            entry.as_table_mut().ok_or_else(|| malformed("a part of the key is not a table"))?;
+    }
+    current.insert(last.to_string(), value);
+    Ok(())
+}
+
 fn resolve(values: &PerJoint, key: &str) -> Result<[f64; N], PeerError> {
     Ok(values.resolve(key)?)
 }
 
 /// The settings the command line can override (`lwrd sim-peer --help`). The fault flags
-/// apply to both directions; the file sets them per direction.
+/// apply to both directions; the file sets them per direction. `set` (any key) is applied
+/// when the file is read ([`SimConfig::load_with`]), the rest by [`SimConfig::apply`].
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Overrides {
+    /// Any setting of the file, KEY=VALUE with a dotted key and a TOML value, e.g.
+    /// `--set krc.checks.speed_limit.max_deviation=0.05` (repeatable; applied before the
+    /// other flags).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// The remote's address, where the measurements go [peer.remote].
     #[arg(long)]
     pub remote: Option<SocketAddr>,
@@ -1088,7 +1151,7 @@ pub fn interrupt_flag() -> &'static AtomicBool {
 /// # Errors
 /// Any [`PeerError`].
 pub fn main(config: &Path, overrides: &Overrides) -> Result<Summary, PeerError> {
-    let mut sim = SimConfig::load(config)?;
+    let mut sim = SimConfig::load_with(config, &overrides.set)?;
     sim.apply(overrides);
     let mut peer = Peer::new(&sim)?;
     let summary = peer.run(interrupt_flag())?;
