@@ -557,6 +557,20 @@ fn quality_drop_in_cmd_falls_back_to_mon() {
     let fired = checks_fired(&mut krc);
     assert_eq!(fired, [(Check::Quality, Reaction::Monitor)]);
     assert!(!krc.brakes(), "quality: MON, the robot stopped by the impedance, no brakes");
+
+    // The same while the arm moves fast: the answer to the last CMD measurement carries
+    // `msrJntPos`, not the mirror, and must not count as a mirroring error.
+    // (A tight mirror tolerance, 10 µrad, makes any motion in the last cycle count.)
+    let mut krc = krc_with(|c| c.krc.checks.not_mirrored.tolerance = 1e-5);
+    let mut s = Script::new();
+    into_cmd(&mut krc, &mut s);
+    s.add[0] = 0.5; // N·m on A1: it turns faster and faster
+    run(&mut krc, &mut s, 100);
+    s.latency = 0.95e-3;
+    run_until(&mut krc, &mut s, 200, |m| m.interface.state == FriState::Monitor);
+    let speed = krc.plant().dq()[0].abs();
+    assert!(speed > 0.05, "{speed}");
+    assert_eq!(checks_fired(&mut krc), [(Check::Quality, Reaction::Monitor)], "at {speed} rad/s");
 }
 
 /// The arm in CMD with `k = 0, d = 0, addJntTrq = 0` for `seconds`: the largest distance

@@ -494,6 +494,8 @@ struct Sent {
     mirror: [f32; N],
     /// `msrJntPos` as sent.
     q_msr: [f32; N],
+    /// The measurement said CMD with the drives on: its answer need not mirror.
+    commanding: bool,
 }
 
 /// Gains of the law in effect.
@@ -867,6 +869,7 @@ impl Krc {
             seq: header.send_seq_count,
             mirror: d.mirror_jnt_pos(),
             q_msr: d.msr_jnt_pos,
+            commanding: self.state == FriState::Command && self.power,
         });
         self.answer = None;
         self.counters.measurements += 1;
@@ -1183,6 +1186,10 @@ impl Krc {
                 self.push_event(EventKind::Flags { from, to: c.flags });
             }
             self.last_flags = Some(c.flags);
+            if sent.commanding {
+                // It answers a measurement that said CMD (the fall-back came in this cycle).
+                return;
+            }
             match self.mirror_error(c, sent) {
                 Some(detail) => {
                     self.fire(Check::NotMirrored, detail);
