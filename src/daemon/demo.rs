@@ -104,6 +104,24 @@ pub fn demo(daemon_config: &Path, sim_config: &Path, lockstep: bool, duration: f
     Ok(())
 }
 
+/// Waits (up to a minute) until the session is in `state`, showing the status meanwhile.
+fn wait_state(
+    daemon: &mut Daemon,
+    what: &'static str,
+    state: State,
+    show: &mut impl FnMut(&Status),
+) -> Result<Status> {
+    Ok(daemon.wait_for(
+        what,
+        Duration::from_secs(60),
+        |_| {},
+        |s| {
+            show(s);
+            s.state == state
+        },
+    )?)
+}
+
 fn drive(daemon: &mut Daemon, duration: f64) -> Result<()> {
     let mut out = std::io::stdout();
     let mut last_print = Instant::now();
@@ -114,26 +132,9 @@ fn drive(daemon: &mut Daemon, duration: f64) -> Result<()> {
             out.flush().ok();
         }
     };
-    let long = Duration::from_secs(60);
-    daemon.wait_for(
-        "the KRC in monitor mode",
-        long,
-        |_| {},
-        |s| {
-            show(s);
-            s.state == State::Monitoring
-        },
-    )?;
+    wait_state(daemon, "the KRC in monitor mode", State::Monitoring, &mut show)?;
     daemon.request(Request::Start)?;
-    daemon.wait_for(
-        "Running",
-        long,
-        |_| {},
-        |s| {
-            show(s);
-            s.state == State::Running
-        },
-    )?;
+    wait_state(daemon, "Running", State::Running, &mut show)?;
     let setup = Setup::new(Path::new("config"))?;
     let mut runs = paper::lwr_exp1(&setup, false, duration)?;
     daemon.start_trajectory(runs.remove(0).trajectory)?;
@@ -159,15 +160,7 @@ fn drive(daemon: &mut Daemon, duration: f64) -> Result<()> {
         println!("  max error, level {} ({}): {:.3e}", i + 1, names.get(i).unwrap_or(&""), m);
     }
     daemon.request(Request::Stop)?;
-    daemon.wait_for(
-        "monitor mode again",
-        long,
-        |_| {},
-        |s| {
-            show(s);
-            s.state == State::Monitoring
-        },
-    )?;
+    wait_state(daemon, "monitor mode again", State::Monitoring, &mut show)?;
     Ok(())
 }
 
@@ -285,10 +278,9 @@ pub fn bench_loop(daemon_config: &Path, sim_config: &Path, seconds: f64) -> Resu
     let stop = Arc::new(AtomicBool::new(false));
     let peer = spawn_peer(peer, Arc::clone(&stop), config.rt.priority);
     let measured = (|| -> Result<(Status, Status)> {
-        let long = Duration::from_secs(60);
-        daemon.wait_for("monitor mode", long, |_| {}, |s| s.state == State::Monitoring)?;
+        wait_state(&mut daemon, "monitor mode", State::Monitoring, &mut |_| {})?;
         daemon.request(Request::Start)?;
-        let first = daemon.wait_for("Running", long, |_| {}, |s| s.state == State::Running)?;
+        let first = wait_state(&mut daemon, "Running", State::Running, &mut |_| {})?;
         std::thread::sleep(Duration::from_secs_f64(seconds));
         Ok((first, daemon.status()))
     })();
