@@ -333,7 +333,12 @@ struct Eval {
     pretty: bool,
 }
 
+/// A joint vector from a command-line list: empty means zero; the length must be `N` and
+/// every value finite.
 fn joint_vector<const N: usize>(name: &str, values: &[f64]) -> Result<SVector<f64, N>> {
+    if let Some(k) = values.iter().position(|x| !x.is_finite()) {
+        return Err(format!("--{name}[{k}] is {}, not a finite number", values[k]).into());
+    }
     match values.len() {
         0 => Ok(SVector::zeros()),
         n if n == N => Ok(SVector::from_column_slice(values)),
@@ -346,11 +351,6 @@ impl WithModel for Eval {
         let q = joint_vector::<N>("q", &self.q)?;
         let dq = joint_vector::<N>("dq", &self.dq)?;
         let ddq = joint_vector::<N>("ddq", &self.ddq)?;
-        for (name, v) in [("q", &q), ("dq", &dq), ("ddq", &ddq)] {
-            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-                return Err(format!("--{name}[{k}] is {}, not a finite number", v[k]).into());
-            }
-        }
         let frame: FrameId = model.frame_id(&self.frame)?;
         let evaluation = ModelEvaluation::new(&model, &q, &dq, &ddq, frame);
         let json = if self.pretty {
@@ -379,11 +379,6 @@ impl WithModel for ControlEval {
         let q = joint_vector::<N>("q", &self.q)?;
         let dq = joint_vector::<N>("dq", &self.dq)?;
         let tau_ext = joint_vector::<N>("tau-ext", &self.tau_ext)?;
-        for (name, v) in [("q", &q), ("dq", &dq), ("tau-ext", &tau_ext)] {
-            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-                return Err(format!("--{name}[{k}] is {}, not a finite number", v[k]).into());
-            }
-        }
         let hierarchy = Hierarchy::new(&self.hierarchy, &model)?;
         let mut controller = Controller::new(model, hierarchy, self.law);
         let hold = controller.hold(&q);
