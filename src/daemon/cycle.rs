@@ -16,7 +16,7 @@ use super::session::{Counters, Fault, N, Request, Session, State};
 use crate::model::Model;
 use crate::paper::Trajectory;
 use crate::rt::{CycleTimes, FriSocket, PayloadPoll, RecvError, RtEnd, TimingStats};
-use fri_protocol::{CMD_SIZE, FriState, MsrDatagram, Quality};
+use fri_protocol::{CMD_SIZE, FriState, InterfaceStatistics, MsrDatagram, Quality};
 use nalgebra::SVector;
 use std::time::{Duration, Instant};
 
@@ -81,6 +81,10 @@ pub struct Status {
     pub records_dropped: u64,
     /// Time into the active trajectory [s], if any.
     pub trajectory_time: Option<f64>,
+    /// Iterations of the loop: measurements, rejected datagrams and receive timeouts alike
+    /// (what the systemd watchdog feeds on: it advances while the loop is alive, robot or
+    /// not).
+    pub iterations: u64,
     /// False once the loop has exited.
     pub running: bool,
 }
@@ -108,33 +112,181 @@ impl Status {
             send_errors: 0,
             records_dropped: 0,
             trajectory_time: None,
+            iterations: 0,
             running: true,
         }
     }
 }
 
-/// One cycle, for recording.
+/// One cycle, for recording: what the robot measured, what the controller made of it, and
+/// what was sent. Fixed size and `Copy`, so that it travels through the record ring.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CycleRecord {
-    /// Seconds since the loop started.
+    /// The session's clock, robot time (measurement periods since the first) [s].
     pub time: f64,
     /// The robot's `sendSeqCount`.
     pub seq: u16,
+    /// The `reflSeqCount` of the answer (our own send counter).
+    pub answer_seq: u16,
     /// Session state.
     pub state: State,
-    /// Measured joint positions [rad].
+    /// The session's fault, if any.
+    pub fault: Option<Fault>,
+    /// Interface state reported by the robot.
+    pub fri_state: FriState,
+    /// Link quality reported by the robot.
+    pub quality: Quality,
+    /// The KRC's link statistics of this datagram.
+    pub fri_statistics: InterfaceStatistics,
+    /// Measured joint positions `msrJntPos` [rad].
     pub q: [f64; N],
     /// Estimated joint velocities [rad/s].
     pub dq: [f64; N],
     /// Torque sent (`addJntTrq`) [N·m].
     pub tau_sent: [f32; N],
-    /// Stacked task errors.
+    /// Measured joint torques `msrJntTrq` [N·m].
+    pub tau_measured: [f32; N],
+    /// The KRC's external torque estimate `estExtJntTrq` [N·m].
+    pub tau_external: [f32; N],
+    /// Stacked task coordinates `x` (orientation rows: unused, see `error`).
+    pub x: [f64; N],
+    /// Stacked desired task coordinates `x_des` (orientation rows: unused).
+    pub x_des: [f64; N],
+    /// Stacked task errors `x̃` [m, rad].
     pub error: [f64; N],
     /// Energy per level [J].
     pub energy: [f64; N],
+    /// Number of levels (the first `levels` entries of `energy` are meaningful).
+    pub levels: u8,
     /// Packet-in to packet-out [µs].
-    pub latency_us: f64,
+    pub latency_us: f32,
+    /// Decode to encode [µs].
+    pub compute_us: f32,
 }
+
+/// Cycles of evidence a fault carries: the last 250 ms at 1 kHz.
+pub const FAULT_EVIDENCE: usize = 250;
+
+/// A fault and the cycles that led to it, published once when the fault happens.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaultReport {
+    /// The fault.
+    pub fault: Fault,
+    /// The session cycle of the fault.
+    pub cycle: u64,
+    /// The last cycle records up to and including the faulting one, oldest first (fewer
+    /// than [`FAULT_EVIDENCE`] only if the session was younger).
+    pub records: Vec<CycleRecord>,
+}
+
+/// The last [`FAULT_EVIDENCE`] cycle records, a ring kept on the RT thread, and what the
+/// fault channel carries (fixed size, so that copying it allocates nothing).
+#[derive(Debug, Clone, Copy)]
+pub struct Evidence {
+    fault: Option<Fault>,
+    cycle: u64,
+    ring: [CycleRecord; FAULT_EVIDENCE],
+    len: usize,
+    next: usize,
+}
+
+impl Evidence {
+    /// No records, no fault.
+    pub const EMPTY: Self =
+        Self { fault: None, cycle: 0, ring: [CycleRecord::EMPTY; FAULT_EVIDENCE], len: 0, next: 0 };
+
+    fn push(&mut self, record: CycleRecord) {
+        self.ring[self.next] = record;
+        self.next = (self.next + 1) % FAULT_EVIDENCE;
+        self.len = (self.len + 1).min(FAULT_EVIDENCE);
+    }
+
+    /// The report, if this is one (off the RT thread: it allocates).
+    pub fn report(&self) -> Option<FaultReport> {
+        let fault = self.fault?;
+        let first = (self.next + FAULT_EVIDENCE - self.len) % FAULT_EVIDENCE;
+        let records = (0..self.len).map(|k| self.ring[(first + k) % FAULT_EVIDENCE]).collect();
+        Some(FaultReport { fault, cycle: self.cycle, records })
+    }
+}
+
+/// The RT end of the fault reports: the evidence ring and the channel it is published
+/// through once per fault.
+#[derive(Debug)]
+pub struct FaultInput {
+    ring: Box<Evidence>,
+    input: triple_buffer::Input<Evidence>,
+    reported: bool,
+}
+
+impl FaultInput {
+    /// Keeps `record`; publishes the ring when it carries a new fault.
+    ///
+    /// # Real-time
+    /// No allocation: the buffers are copied slice-wise into preallocated memory.
+    fn push(&mut self, record: CycleRecord, cycle: u64) {
+        self.ring.push(record);
+        match record.fault {
+            Some(fault) if !self.reported => {
+                self.reported = true;
+                self.ring.fault = Some(fault);
+                self.ring.cycle = cycle;
+                let out = self.input.input_buffer_mut();
+                out.ring.copy_from_slice(&self.ring.ring);
+                (out.fault, out.cycle, out.len, out.next) =
+                    (self.ring.fault, self.ring.cycle, self.ring.len, self.ring.next);
+                self.input.publish();
+            }
+            None => self.reported = false,
+            Some(_) => {}
+        }
+    }
+}
+
+/// The non-RT end of the fault reports.
+pub type FaultOutput = triple_buffer::Output<Evidence>;
+
+/// The fault-report channel, its buffers allocated here (off the RT thread).
+pub fn fault_channel() -> (FaultInput, FaultOutput) {
+    let (input, output) = triple_buffer::triple_buffer(&Evidence::EMPTY);
+    (FaultInput { ring: Box::new(Evidence::EMPTY), input, reported: false }, output)
+}
+
+impl CycleRecord {
+    /// A record of nothing (before the first cycle).
+    pub const EMPTY: Self = Self {
+        time: 0.0,
+        seq: 0,
+        answer_seq: 0,
+        state: State::Waiting,
+        fault: None,
+        fri_state: FriState::Off,
+        quality: Quality::Unacceptable,
+        fri_statistics: InterfaceStatistics {
+            answer_rate: 0.0,
+            latency: 0.0,
+            jitter: 0.0,
+            miss_rate: 0.0,
+            miss_counter: 0,
+        },
+        q: [0.0; N],
+        dq: [0.0; N],
+        tau_sent: [0.0; N],
+        tau_measured: [0.0; N],
+        tau_external: [0.0; N],
+        x: [0.0; N],
+        x_des: [0.0; N],
+        error: [0.0; N],
+        energy: [0.0; N],
+        levels: 0,
+        latency_us: 0.0,
+        compute_us: 0.0,
+    };
+}
+
+/// How long a shutdown waits for a silent robot before leaving anyway (nothing to stop:
+/// a KRC that does not hear from us falls back to monitor mode by itself).
+pub const SHUTDOWN_SILENCE: Duration = Duration::from_millis(200);
 
 /// The RT end of the loop's channels.
 pub type LoopEnd = RtEnd<LoopCommand, Status, CycleRecord, Trajectory<N>>;
@@ -153,13 +305,23 @@ pub enum Exit {
 ///
 /// # Real-time
 /// See the module docs.
-pub fn run(mut socket: FriSocket, mut session: Session, mut end: LoopEnd, model: Model<N>) -> Exit {
+pub fn run(
+    mut socket: FriSocket,
+    mut session: Session,
+    mut end: LoopEnd,
+    mut faults: FaultInput,
+    model: Model<N>,
+) -> Exit {
     let start = Instant::now();
+
     let mut buf = [0u8; 2048];
     let mut out = [0u8; CMD_SIZE];
     let mut status = Status::initial(Duration::from_millis(1));
     let mut shutdown = false;
     let timeout = Duration::from_millis(socket.report().receive_timeout_ms.max(1));
+    // Receive timeouts in a row: a shutdown does not wait for a robot that is not there.
+    let mut silent = 0u32;
+    let give_up = (SHUTDOWN_SILENCE.as_secs_f64() / timeout.as_secs_f64()).ceil() as u32;
     let exit = loop {
         while let Some(command) = end.pop_command() {
             match command {
@@ -179,12 +341,16 @@ pub fn run(mut socket: FriSocket, mut session: Session, mut end: LoopEnd, model:
                 State::Starting => session.request(Request::Stop),
                 State::Stopping | State::Braking => {}
             }
+            if silent >= give_up {
+                break Exit::Shutdown;
+            }
         }
         if end.host_gone() {
             break Exit::HostGone;
         }
         match socket.recv(&mut buf) {
             Ok(received) => {
+                silent = 0;
                 let compute_start = Instant::now();
                 let time = (received.at - start).as_secs_f64();
                 match MsrDatagram::decode(&buf[..received.len]) {
@@ -208,22 +374,35 @@ pub fn run(mut socket: FriSocket, mut session: Session, mut end: LoopEnd, model:
                         }
                         let output = &session.controller().output;
                         let record = CycleRecord {
-                            time,
+                            time: session.time(),
                             seq: msr.header.send_seq_count,
+                            answer_seq: cmd.header.send_seq_count,
                             state: session.state(),
+                            fault: session.fault(),
+                            fri_state: msr.interface.state,
+                            quality: msr.interface.quality,
+                            fri_statistics: msr.interface.statistics,
                             q: status.q,
                             dq: output.dx.into(),
                             tau_sent: status.tau_sent,
+                            tau_measured: msr.data.msr_jnt_trq,
+                            tau_external: msr.data.est_ext_jnt_trq,
+                            x: output.x.into(),
+                            x_des: session.desired().x.into(),
                             error: output.error.into(),
                             energy: output.energy,
-                            latency_us: (sent - received.at).as_secs_f64() * 1e6,
+                            levels: status.levels as u8,
+                            latency_us: ((sent - received.at).as_secs_f64() * 1e6) as f32,
+                            compute_us: ((compute_end - compute_start).as_secs_f64() * 1e6) as f32,
                         };
+                        faults.push(record, session.counters().cycles);
                         end.push_record(record);
                     }
                     Err(_) => status.decode_errors += 1,
                 }
             }
             Err(RecvError::Timeout) => {
+                silent = silent.saturating_add(1);
                 let periods = (timeout.as_secs_f64() / session.period()).round().max(1.0) as u32;
                 session.on_silence(periods);
                 for _ in 0..periods {
@@ -239,6 +418,7 @@ pub fn run(mut socket: FriSocket, mut session: Session, mut end: LoopEnd, model:
         status.time = session.time();
         status.records_dropped = end.records_dropped();
         status.trajectory_time = session.trajectory_time();
+        status.iterations += 1;
         end.publish_status(&status);
     };
     status.running = false;

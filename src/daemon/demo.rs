@@ -227,7 +227,7 @@ pub fn run(config_path: &Path, start: bool) -> Result<()> {
             started = true;
         }
         if let Some(w) = &mut watchdog {
-            w.tick(status.counters.cycles, Instant::now())?;
+            w.tick(status.iterations, Instant::now())?;
         }
         if !status.running {
             return Err("the real-time loop stopped".into());

@@ -3,7 +3,7 @@
 //! channels (requests and trajectories in, status and cycle records out).
 
 use super::config::{ConfigError, DaemonConfig};
-use super::cycle::{self, CycleRecord, Exit, LoopCommand, Status};
+use super::cycle::{self, CycleRecord, Exit, FaultOutput, FaultReport, LoopCommand, Status};
 use super::session::{N, Request, State};
 use crate::paper::Trajectory;
 use crate::rt::{self, FriSocket, HostEnd, RtReport, RtThread};
@@ -51,6 +51,7 @@ pub enum DaemonError {
 pub struct Daemon {
     host: HostEnd<LoopCommand, Status, CycleRecord, Trajectory<N>>,
     thread: RtThread<Exit>,
+    faults: FaultOutput,
     local: SocketAddr,
 }
 
@@ -65,9 +66,11 @@ impl Daemon {
         let local = socket.local_addr();
         let (end, host) =
             rt::rt_channels(&config.rt.queues, &Status::initial(Duration::from_millis(1)))?;
-        let thread =
-            rt::spawn("lwrd-rt", &config.rt, move || cycle::run(socket, session, end, model))?;
-        Ok(Self { host, thread, local })
+        let (fault_in, faults) = cycle::fault_channel();
+        let thread = rt::spawn("lwrd-rt", &config.rt, move || {
+            cycle::run(socket, session, end, fault_in, model)
+        })?;
+        Ok(Self { host, thread, faults, local })
     }
 
     /// The FRI socket's local address (the port the robot sends to).
@@ -101,6 +104,11 @@ impl Daemon {
     /// The latest status snapshot.
     pub fn status(&mut self) -> Status {
         *self.host.status()
+    }
+
+    /// The latest fault with the cycles that led to it, if there was one.
+    pub fn fault_report(&mut self) -> Option<FaultReport> {
+        self.faults.read().report()
     }
 
     /// Takes the cycle records waiting.

@@ -9,7 +9,10 @@ mod host;
 mod session;
 
 pub use config::{ConfigError, ControllerSection, DaemonConfig, SafetySection, SessionSection};
-pub use cycle::{CycleRecord, Exit, LoopCommand, LoopEnd, ModelCheck, Status, run};
+pub use cycle::{
+    CycleRecord, Evidence, Exit, FAULT_EVIDENCE, FaultInput, FaultOutput, FaultReport, LoopCommand,
+    LoopEnd, ModelCheck, SHUTDOWN_SILENCE, Status, fault_channel, run,
+};
 pub use demo::{LoopBench, bench_loop, demo, run as run_daemon};
 pub use host::{Daemon, DaemonError};
 
