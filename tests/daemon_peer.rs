@@ -5,42 +5,14 @@
 mod common;
 
 use common::repo_path;
-use lwrd::daemon::{Daemon, DaemonConfig, Request, State};
-use lwrd::sim::peer::{Clock, Overrides, Peer, SimConfig};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use common::udp::{SimKrc, daemon};
+use lwrd::daemon::{Request, State};
 use std::time::Duration;
-
-fn daemon() -> Daemon {
-    let mut config = DaemonConfig::load(&repo_path("config/lwrd.toml")).unwrap();
-    config.fri.bind = "127.0.0.1:0".parse().unwrap();
-    config.fri.dscp = None;
-    config.rt.require_rt = false;
-    config.rt.lock_memory = false;
-    Daemon::spawn(&config).expect("the daemon starts")
-}
-
-fn peer(
-    remote: std::net::SocketAddr,
-) -> (std::thread::JoinHandle<lwrd::sim::peer::Summary>, Arc<AtomicBool>) {
-    let mut config = SimConfig::load(&repo_path("config/sim.toml")).unwrap();
-    let overrides = Overrides {
-        remote: Some(remote),
-        clock: Some(Clock::Lockstep),
-        quiet: true,
-        ..Overrides::default()
-    };
-    config.apply(&overrides);
-    let mut peer = Peer::new(&config).unwrap();
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    (std::thread::spawn(move || peer.run(&flag).expect("the peer runs")), stop)
-}
 
 #[test]
 fn handshake_hold_track_and_stop_over_udp() {
-    let mut d = daemon();
-    let (peer, stop) = peer(d.local_addr());
+    let mut d = daemon(|_| {});
+    let krc = SimKrc::spawn(d.local_addr(), "");
     let long = Duration::from_secs(30);
     let mut records = Vec::new();
     d.wait_for("monitoring", long, |r| records.push(r), |s| s.state == State::Monitoring).unwrap();
@@ -95,8 +67,7 @@ fn handshake_hold_track_and_stop_over_udp() {
     d.wait_for("monitoring again", long, |r| records.push(r), |s| s.state == State::Monitoring)
         .unwrap();
     let (_, last) = d.shutdown().unwrap();
-    stop.store(true, Ordering::Relaxed);
-    let summary = peer.join().unwrap();
+    let summary = krc.stop();
     assert!(last.counters.cycles > 7000, "cycles {}", last.counters.cycles);
     assert_eq!(last.decode_errors, 0);
     assert!(summary.cycles >= last.counters.cycles);

@@ -383,7 +383,7 @@ pub fn run(
                             quality: msr.interface.quality,
                             fri_statistics: msr.interface.statistics,
                             q: status.q,
-                            dq: output.dx.into(),
+                            dq: (*session.dq()).into(),
                             tau_sent: status.tau_sent,
                             tau_measured: msr.data.msr_jnt_trq,
                             tau_external: msr.data.est_ext_jnt_trq,

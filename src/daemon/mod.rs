@@ -17,5 +17,6 @@ pub use demo::{LoopBench, bench_loop, demo, run as run_daemon};
 pub use host::{Daemon, DaemonError};
 
 pub use session::{
-    Counters, Fault, GravityCompensation, N, Request, Session, SessionConfig, State, krl,
+    Counters, Fault, GravityCompensation, N, REORDER_WINDOW, Request, Session, SessionConfig,
+    State, krl,
 };

@@ -233,6 +233,10 @@ pub mod krl {
     pub const STOP: i32 = 20;
 }
 
+/// How far behind the newest a datagram may be and still count as overtaken on the way
+/// (ignored); one further behind means the robot restarted its counter.
+pub const REORDER_WINDOW: u16 = 64;
+
 /// Counters the status reports.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Counters {
@@ -242,6 +246,9 @@ pub struct Counters {
     pub rejected: u64,
     /// Duplicates and old datagrams ignored.
     pub ignored: u64,
+    /// Restarts of the robot's sequence counter followed (a datagram more than
+    /// [`REORDER_WINDOW`] behind the newest).
+    pub resynced: u64,
     /// Measurements missing (sequence gaps and silences).
     pub missed: u64,
     /// Cycles with a saturated joint torque.
@@ -320,6 +327,11 @@ impl Session {
         &self.controller
     }
 
+    /// The joint velocity estimate of the last cycle [rad/s].
+    pub fn dq(&self) -> &Joints {
+        self.velocity.estimate()
+    }
+
     /// The desired values of the last cycle.
     pub fn desired(&self) -> &Desired<N> {
         &self.desired
@@ -396,7 +408,17 @@ impl Session {
     /// # Real-time
     /// No allocation, no locks, no system calls.
     pub fn on_measurement(&mut self, msr: &MsrDatagram) -> Option<CmdDatagram> {
-        let gap = match self.tracker.observe(msr.header.send_seq_count) {
+        let seq = msr.header.send_seq_count;
+        let gap = match self.tracker.observe(seq) {
+            // Far behind: the controller restarted its counter (friClose/friOpen, a reboot),
+            // not a datagram overtaken on the way. Follow the new numbering.
+            SeqEvent::Old { behind } if behind > REORDER_WINDOW => {
+                self.tracker.reset();
+                self.tracker.observe(seq);
+                self.velocity.reset();
+                self.counters.resynced += 1;
+                0
+            }
             SeqEvent::Duplicate | SeqEvent::Old { .. } => {
                 self.counters.ignored += 1;
                 return None;

@@ -300,18 +300,18 @@ impl SimConfig {
         if sets.is_empty() {
             return Self::load(path);
         }
-        let config_error = |message: String| PeerError::Config { path: path.to_owned(), message };
-        let text =
-            std::fs::read_to_string(path).map_err(|e| config_error(format!("cannot read: {e}")))?;
-        let mut table: toml::Table =
-            text.parse().map_err(|e: toml::de::Error| config_error(e.to_string()))?;
-        for set in sets {
-            apply_set(&mut table, set)?;
-        }
-        let config: Self = table.try_into().map_err(|e: toml::de::Error| {
-            config_error(format!("with --set {}: {}", sets.join(" --set "), e.message()))
+        let text = std::fs::read_to_string(path).map_err(|e| PeerError::Config {
+            path: path.to_owned(),
+            message: format!("cannot read: {e}"),
         })?;
-        Ok(config.resolve_paths(path.parent().unwrap_or(Path::new("."))))
+        Self::from_toml_str_with(&text, path.parent().unwrap_or(Path::new(".")), sets).map_err(
+            |e| match e {
+                PeerError::Config { message, .. } => {
+                    PeerError::Config { path: path.to_owned(), message }
+                }
+                other => other,
+            },
+        )
     }
 
     /// Parses a configuration; relative paths are taken relative to `dir`.
@@ -319,9 +319,28 @@ impl SimConfig {
     /// # Errors
     /// [`PeerError::Config`] with the parser's message (key, line, column).
     pub fn from_toml_str(text: &str, dir: &Path) -> Result<Self, PeerError> {
-        let config: Self = toml::from_str(text).map_err(|e| PeerError::Config {
-            path: PathBuf::from("<toml>"),
-            message: e.to_string().trim_end().to_owned(),
+        Self::from_toml_str_with(text, dir, &[])
+    }
+
+    /// Parses a configuration with `KEY=VALUE` settings applied on top (as
+    /// [`load_with`](Self::load_with)); relative paths are taken relative to `dir`.
+    ///
+    /// # Errors
+    /// As [`load_with`](Self::load_with), the path given as `<toml>`.
+    pub fn from_toml_str_with(text: &str, dir: &Path, sets: &[String]) -> Result<Self, PeerError> {
+        let config_error =
+            |message: String| PeerError::Config { path: PathBuf::from("<toml>"), message };
+        let mut table: toml::Table =
+            text.parse().map_err(|e: toml::de::Error| config_error(e.to_string()))?;
+        for set in sets {
+            apply_set(&mut table, set)?;
+        }
+        let config: Self = table.try_into().map_err(|e: toml::de::Error| {
+            if sets.is_empty() {
+                config_error(e.to_string().trim_end().to_owned())
+            } else {
+                config_error(format!("with --set {}: {}", sets.join(" --set "), e.message()))
+            }
         })?;
         Ok(config.resolve_paths(dir))
     }

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code, unreachable_pub)]
 
+pub mod udp;
+
 use lwrd::model::Model;
 use nalgebra::{SVector, Vector3};
 use std::path::PathBuf;

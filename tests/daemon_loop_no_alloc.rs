@@ -1,0 +1,118 @@
+//! The whole real-time loop — socket receive, decode, session, law, encode, send, timing,
+//! status snapshot, cycle record, fault evidence — allocates nothing over 10 000 steady
+//! cycles against the simulated KRC over loopback UDP, tracking experiment #1's motion.
+//!
+//! A counting global allocator counts the allocations of the loop's thread only (a
+//! thread-local mark set before the loop starts), once a flag is raised after warm-up;
+//! the simulated KRC and the test's own thread allocate as they like.
+
+mod common;
+
+use common::repo_path;
+use common::udp::{LONG, SimKrc, daemon_config};
+use lwrd::daemon::{CycleRecord, LoopCommand, N, Status};
+use lwrd::paper::Trajectory;
+use lwrd::rt::{FriSocket, HostEnd};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+thread_local! {
+    static LOOP_THREAD: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    if COUNTING.load(Ordering::Relaxed) && LOOP_THREAD.with(Cell::get) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+// SAFETY: forwards to the system allocator; counting touches only atomics and a const
+// thread-local `Cell<bool>` (no allocation, no destructor).
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        count();
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: Counting = Counting;
+
+type Host = HostEnd<LoopCommand, Status, CycleRecord, Trajectory<N>>;
+
+fn wait(host: &mut Host, what: &str, done: impl Fn(&Status) -> bool) -> Status {
+    let start = Instant::now();
+    loop {
+        host.drain_records(|_| {});
+        let s = *host.status();
+        if done(&s) {
+            return s;
+        }
+        assert!(start.elapsed() < LONG && s.running, "{what}: {:?} {:?}", s.state, s.fault);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+#[test]
+fn ten_thousand_cycles_of_the_loop_allocate_nothing() {
+    // The counter sees an allocation on a marked thread, and none on others.
+    COUNTING.store(true, Ordering::SeqCst);
+    std::hint::black_box(vec![1u8; 64]);
+    assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), 0, "unmarked threads are not counted");
+    std::thread::spawn(|| {
+        LOOP_THREAD.with(|m| m.set(true));
+        std::hint::black_box(vec![1u8; 64]);
+    })
+    .join()
+    .unwrap();
+    assert!(ALLOCATIONS.swap(0, Ordering::SeqCst) >= 1, "the counter counts");
+    COUNTING.store(false, Ordering::SeqCst);
+
+    let mut config = daemon_config(|_| {});
+    config.safety.task_error_bound = vec![0.1, 0.5, 0.5];
+    let (model, session) = config.build().unwrap();
+    let socket = FriSocket::bind(&config.fri).unwrap();
+    let local = socket.local_addr();
+    let (end, mut host) =
+        lwrd::rt::rt_channels(&config.rt.queues, &Status::initial(Duration::from_millis(1)))
+            .unwrap();
+    let (faults, _fault_out) = lwrd::daemon::fault_channel();
+    let rt = std::thread::spawn(move || {
+        LOOP_THREAD.with(|m| m.set(true));
+        lwrd::daemon::run(socket, session, end, faults, model)
+    });
+    let krc = SimKrc::spawn(local, "");
+    wait(&mut host, "monitoring", |s| s.state == lwrd::daemon::State::Monitoring);
+    host.push_command(LoopCommand::Session(lwrd::daemon::Request::Start)).unwrap();
+    wait(&mut host, "running", |s| s.state == lwrd::daemon::State::Running);
+    let setup = lwrd::paper::Setup::new(&repo_path("config")).unwrap();
+    let trajectory = lwrd::paper::lwr_exp1(&setup, false, 30.0).unwrap()[0].trajectory;
+    host.send_payload(Box::new(trajectory)).unwrap();
+    let warm =
+        wait(&mut host, "the motion under way", |s| s.trajectory_time.is_some_and(|t| t > 0.5));
+    COUNTING.store(true, Ordering::SeqCst);
+    let done =
+        wait(&mut host, "10 000 cycles", |s| s.counters.cycles >= warm.counters.cycles + 10_000);
+    COUNTING.store(false, Ordering::SeqCst);
+    assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), 0, "the loop allocated");
+    assert!(done.fault.is_none(), "{:?}", done.fault);
+    assert_eq!(done.state, lwrd::daemon::State::Running);
+    while host.push_command(LoopCommand::Shutdown).is_err() {}
+    rt.join().unwrap();
+    krc.stop();
+}
