@@ -7,6 +7,7 @@
 //! - [`daemon`]: the FRI session state machine and cycle of the real-time daemon.
 //! - [`record`]: recording and PNG plots of time series (fonts embedded).
 //! - [`rt`]: the RT thread, the FRI socket, lock-free RT ↔ non-RT channels, timing stats, systemd.
+//! - [`trajectory`]: uploaded trajectories (JSON, CSV): validation and real-time quintic plans.
 //!
 //! The FRI datagrams live in the workspace crate [`fri_protocol`].
 
@@ -17,5 +18,6 @@ pub mod paper;
 pub mod record;
 pub mod rt;
 pub mod sim;
+pub mod trajectory;
 
 pub use fri_protocol;

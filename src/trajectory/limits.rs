@@ -1,0 +1,149 @@
+//! `[trajectory]` of the daemon's configuration: the bounds an uploaded trajectory is held
+//! to, per task kind, and the size limits of an upload.
+//!
+//! ```toml
+//! [trajectory]
+//! max_bytes = 4194304          # an upload's size [bytes]
+//! max_waypoints = 10000        # waypoints per level (points of the joint-space form)
+//! max_segments = 200000        # segments of the built plan, all levels together
+//! sample_period = 0.01         # s, knot spacing of the joint-space form's per-level quintics
+//!
+//! [trajectory.translation]     # a kind's table, when given, gives all three values
+//! velocity = 0.5               # m/s, |ẋ| of the level's axes
+//! acceleration = 2.0           # m/s²
+//! start_tolerance = 0.01       # m, distance of the start from the current desired value
+//!
+//! [trajectory.orientation]     # orientation and planar-orientation levels
+//! velocity = 1.0               # rad/s, |ω|
+//! acceleration = 4.0           # rad/s², |ω̇|
+//! start_tolerance = 0.05       # rad, rotation angle to the current desired orientation
+//!
+//! [trajectory.joints]          # joint levels and the joint-space form, per joint
+//! velocity_fraction = 0.5      # of the URDF velocity limit
+//! acceleration = 5.0           # rad/s²
+//! start_tolerance = 0.02       # rad
+//! ```
+
+use super::TrajectoryError;
+use serde::Deserialize;
+
+/// Bounds of a Cartesian task kind.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CartesianLimits {
+    /// Largest speed, the norm of the level's velocity [m/s or rad/s].
+    pub velocity: f64,
+    /// Largest acceleration norm [m/s² or rad/s²].
+    pub acceleration: f64,
+    /// Largest distance of the plan's start from the current desired value [m or rad].
+    pub start_tolerance: f64,
+}
+
+/// Bounds of joints, per joint.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointKindLimits {
+    /// Largest speed as a fraction of each joint's URDF velocity limit, in (0, 1].
+    pub velocity_fraction: f64,
+    /// Largest acceleration of any joint [rad/s²].
+    pub acceleration: f64,
+    /// Largest distance of any joint from its current desired value at the start [rad].
+    pub start_tolerance: f64,
+}
+
+/// The `[trajectory]` section: bounds per task kind and size limits (defaults in the module
+/// docs).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrajectoryLimits {
+    /// Translation levels.
+    pub translation: CartesianLimits,
+    /// Orientation and planar-orientation levels.
+    pub orientation: CartesianLimits,
+    /// Joint levels and the joint-space form.
+    pub joints: JointKindLimits,
+    /// Largest number of waypoints of one level (points of the joint-space form).
+    pub max_waypoints: usize,
+    /// Largest number of segments of a built plan, all levels together.
+    pub max_segments: usize,
+    /// Largest upload [bytes].
+    pub max_bytes: usize,
+    /// Knot spacing of the joint-space form's per-level quintics [s].
+    pub sample_period: f64,
+}
+
+impl Default for TrajectoryLimits {
+    fn default() -> Self {
+        Self {
+            translation: CartesianLimits {
+                velocity: 0.5,
+                acceleration: 2.0,
+                start_tolerance: 0.01,
+            },
+            orientation: CartesianLimits {
+                velocity: 1.0,
+                acceleration: 4.0,
+                start_tolerance: 0.05,
+            },
+            joints: JointKindLimits {
+                velocity_fraction: 0.5,
+                acceleration: 5.0,
+                start_tolerance: 0.02,
+            },
+            max_waypoints: 10_000,
+            max_segments: 200_000,
+            max_bytes: 4 << 20,
+            sample_period: 0.01,
+        }
+    }
+}
+
+impl TrajectoryLimits {
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`TrajectoryError::Limits`] naming the key (`trajectory.translation.velocity`, …) and
+    /// the value when a bound is not a positive finite number, the velocity fraction is not in
+    /// (0, 1], a size limit is 0, or the sample period is not in (0, 1] s.
+    pub fn validate(&self) -> Result<(), TrajectoryError> {
+        let bad = |key: &str, value: String, reason: &str| {
+            Err(TrajectoryError::Limits {
+                key: format!("trajectory.{key}"),
+                value,
+                reason: reason.into(),
+            })
+        };
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                bad(key, format!("{v}"), "must be a positive finite number")
+            }
+        };
+        for (kind, l) in [("translation", &self.translation), ("orientation", &self.orientation)] {
+            positive(&format!("{kind}.velocity"), l.velocity)?;
+            positive(&format!("{kind}.acceleration"), l.acceleration)?;
+            positive(&format!("{kind}.start_tolerance"), l.start_tolerance)?;
+        }
+        let f = self.joints.velocity_fraction;
+        if !(f > 0.0 && f <= 1.0) {
+            return bad("joints.velocity_fraction", format!("{f}"), "must be in (0, 1]");
+        }
+        positive("joints.acceleration", self.joints.acceleration)?;
+        positive("joints.start_tolerance", self.joints.start_tolerance)?;
+        for (key, v) in [
+            ("max_waypoints", self.max_waypoints),
+            ("max_segments", self.max_segments),
+            ("max_bytes", self.max_bytes),
+        ] {
+            if v == 0 {
+                return bad(key, "0".into(), "must be at least 1");
+            }
+        }
+        let p = self.sample_period;
+        if !(p > 0.0 && p <= 1.0) {
+            return bad("sample_period", format!("{p}"), "must be in (0, 1] s");
+        }
+        Ok(())
+    }
+}
