@@ -13,6 +13,7 @@
 
 pub mod control;
 pub mod daemon;
+pub mod ipc;
 pub mod model;
 pub mod paper;
 pub mod record;

@@ -33,10 +33,15 @@ enum Command {
         /// of on its real-time clock.
         #[arg(long)]
         lockstep: bool,
-        /// Length of the motion [s].
+        /// The trajectory uploaded through the control socket.
+        #[arg(long, default_value = "config/trajectory-exp1.json")]
+        trajectory: PathBuf,
+        /// Stop after this much of the trajectory [s].
         #[arg(long, default_value_t = 12.0)]
         duration: f64,
     },
+    /// Talk to a running daemon through its control socket.
+    Ctl(CtlArgs),
     /// Benchmarks: `loop`, the daemon against the simulated KRC on its real-time clock.
     Bench {
         /// Which benchmark (`loop`).
@@ -477,11 +482,179 @@ fn paper(
     Ok(())
 }
 
+#[derive(Debug, Args)]
+struct CtlArgs {
+    /// The control socket (default: the one `--config` names, or the default path).
+    #[arg(long)]
+    socket: Option<PathBuf>,
+    /// The daemon's configuration, for the socket's path.
+    #[arg(long, default_value = "config/lwrd.toml")]
+    config: PathBuf,
+    /// Print the daemon's JSON answer instead of readable text.
+    #[arg(long)]
+    json: bool,
+    #[command(subcommand)]
+    action: CtlAction,
+}
+
+#[derive(Debug, Subcommand)]
+enum CtlAction {
+    /// Session and FRI state, timing, errors per level, trajectory, fault.
+    Status,
+    /// Engage: friStart, blend the torque in, hold the pose.
+    Engage,
+    /// Disengage: blend out, friStop.
+    Disengage,
+    /// Validate and keep a trajectory (JSON, or joint-space CSV); prints its id and summary.
+    Upload {
+        /// The file (`.csv`: joint space).
+        file: PathBuf,
+        /// Start it right away.
+        #[arg(long)]
+        start: bool,
+        /// Blend from the current pose to its start over this many seconds.
+        #[arg(long)]
+        blend: Option<f64>,
+    },
+    /// Start an uploaded trajectory.
+    Start {
+        /// Its id.
+        id: u64,
+        /// Blend from the current pose to its start over this many seconds.
+        #[arg(long)]
+        blend: Option<f64>,
+    },
+    /// Decelerate the trajectory to a hold.
+    Stop,
+    /// Hold the current desired pose at once.
+    Hold,
+    /// New gains for one level, ramped in.
+    SetGains {
+        /// The level (1-based).
+        #[arg(long)]
+        level: usize,
+        /// Stiffness: one value or one per axis, comma-separated.
+        #[arg(long, value_delimiter = ',')]
+        stiffness: Option<Vec<f64>>,
+        /// Damping ratio: one value or one per axis, comma-separated.
+        #[arg(long, value_delimiter = ',')]
+        damping_ratio: Option<Vec<f64>>,
+        /// Ramp time [s].
+        #[arg(long)]
+        ramp: Option<f64>,
+    },
+    /// Leave the Faulted state.
+    Recover,
+    /// A live status line.
+    Watch {
+        /// Refreshes per second.
+        #[arg(long, default_value_t = 10.0)]
+        rate: f64,
+    },
+}
+
+fn ctl(args: CtlArgs) -> Result<()> {
+    use lwrd::ipc::{Client, ctl};
+    use serde_json::json;
+    let path = match args.socket {
+        Some(p) => p,
+        None if args.config.exists() => {
+            lwrd::daemon::DaemonConfig::load(&args.config)?.socket.path()
+        }
+        None => lwrd::ipc::SocketConfig::default().path(),
+    };
+    let mut client = Client::connect(&path)?;
+    let gain = |v: Option<Vec<f64>>| match v {
+        Some(v) if v.len() == 1 => Some(json!(v[0])),
+        Some(v) => Some(json!(v)),
+        None => None,
+    };
+    let (method, params) = match args.action {
+        CtlAction::Status => ("status", None),
+        CtlAction::Engage => ("engage", None),
+        CtlAction::Disengage => ("disengage", None),
+        CtlAction::Upload { file, start, blend } => {
+            let result = client.call("upload", Some(ctl::upload_params(&file)?))?;
+            if args.json {
+                println!("{result}");
+            } else {
+                println!("trajectory {} uploaded: {}", result["id"], result["summary"]);
+            }
+            if !start {
+                return Ok(());
+            }
+            let mut params = json!({"id": result["id"]});
+            if let Some(b) = blend {
+                params["blend"] = json!(b);
+            }
+            ("start", Some(params))
+        }
+        CtlAction::Start { id, blend } => {
+            let mut params = json!({"id": id});
+            if let Some(b) = blend {
+                params["blend"] = json!(b);
+            }
+            ("start", Some(params))
+        }
+        CtlAction::Stop => ("stop", None),
+        CtlAction::Hold => ("hold", None),
+        CtlAction::SetGains { level, stiffness, damping_ratio, ramp } => {
+            let mut l = json!({"level": level});
+            if let Some(k) = gain(stiffness) {
+                l["stiffness"] = k;
+            }
+            if let Some(x) = gain(damping_ratio) {
+                l["damping_ratio"] = x;
+            }
+            let mut params = json!({"levels": [l]});
+            if let Some(r) = ramp {
+                params["ramp"] = json!(r);
+            }
+            ("set_gains", Some(params))
+        }
+        CtlAction::Recover => ("recover", None),
+        CtlAction::Watch { rate } => return Ok(ctl::watch(&mut client, rate)?),
+    };
+    let result = client.call(method, params)?;
+    if args.json {
+        println!("{result}");
+    } else if method == "status" {
+        println!("{}", ctl::status_text(&result));
+    } else {
+        println!("{method}: {result}");
+    }
+    Ok(())
+}
+
+/// Logs to the journal under systemd (`JOURNAL_STREAM` set), else to stderr; the level from
+/// `RUST_LOG`, else `default`.
+fn init_logging(default: &str) {
+    use tracing_subscriber::prelude::*;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let journald = std::env::var_os("JOURNAL_STREAM")
+        .is_some()
+        .then(|| tracing_journald::layer().ok())
+        .flatten();
+    let registry = tracing_subscriber::registry().with(filter);
+    match journald {
+        Some(layer) => registry.with(layer).init(),
+        None => {
+            use std::io::IsTerminal;
+            let layer = tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                .with_ansi(std::io::stderr().is_terminal());
+            registry.with(layer).init();
+        }
+    }
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { config, sim, lockstep, duration } => {
-            lwrd::daemon::demo(&config, &sim, lockstep, duration)
+        Command::Demo { config, sim, trajectory, lockstep, duration } => {
+            lwrd::daemon::demo(&config, &sim, &trajectory, lockstep, duration)
         }
+        Command::Ctl(args) => ctl(args),
         Command::Run { config, start } => lwrd::daemon::run_daemon(&config, start),
         Command::Bench { what: _, seconds, json, config, sim } => {
             let b = lwrd::daemon::bench_loop(&config, &sim, seconds)?;
@@ -573,7 +746,10 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    match run(Cli::parse()) {
+    let cli = Cli::parse();
+    // The demo's live status line owns the terminal: only warnings interrupt it.
+    init_logging(if matches!(cli.command, Command::Demo { .. }) { "warn" } else { "info" });
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("lwrd: {e}");

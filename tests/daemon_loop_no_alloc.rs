@@ -11,8 +11,8 @@ mod common;
 use common::repo_path;
 use common::udp::{LONG, SimKrc, daemon_config};
 use lwrd::daemon::{CycleRecord, LoopCommand, N, Status};
-use lwrd::paper::Trajectory;
 use lwrd::rt::{FriSocket, HostEnd};
+use lwrd::trajectory::Plan;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -53,7 +53,7 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static ALLOCATOR: Counting = Counting;
 
-type Host = HostEnd<LoopCommand, Status, CycleRecord, Trajectory<N>>;
+type Host = HostEnd<LoopCommand, Status, CycleRecord, Plan<N>>;
 
 fn wait(host: &mut Host, what: &str, done: impl Fn(&Status) -> bool) -> Status {
     let start = Instant::now();
@@ -100,9 +100,12 @@ fn ten_thousand_cycles_of_the_loop_allocate_nothing() {
     wait(&mut host, "monitoring", |s| s.state == lwrd::daemon::State::Monitoring);
     host.push_command(LoopCommand::Session(lwrd::daemon::Request::Start)).unwrap();
     wait(&mut host, "running", |s| s.state == lwrd::daemon::State::Running);
-    let setup = lwrd::paper::Setup::new(&repo_path("config")).unwrap();
-    let trajectory = lwrd::paper::lwr_exp1(&setup, false, 30.0).unwrap()[0].trajectory;
-    host.send_payload(Box::new(trajectory)).unwrap();
+    // Experiment #1's plan, begun at the desired pose of the hold.
+    let probe = lwrd::daemon::Daemon::spawn(&daemon_config(|_| {})).unwrap();
+    let plan = probe.plan_file(&repo_path("config/trajectory-exp1.json")).unwrap().0;
+    drop(probe);
+    let held = *host.status();
+    host.send_payload(Box::new(plan.begin(&held.desired).unwrap())).unwrap();
     let warm =
         wait(&mut host, "the motion under way", |s| s.trajectory_time.is_some_and(|t| t > 0.5));
     COUNTING.store(true, Ordering::SeqCst);

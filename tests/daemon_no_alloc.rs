@@ -1,5 +1,5 @@
 //! 10 000 steady cycles of the FRI session allocate nothing: engaged, tracking experiment
-//! #1's motion, answering a scripted KRC, with the encode of every answer. (The loop around
+//! #1's motion (its preallocated plan), answering a scripted KRC, with the encode of every answer. (The loop around
 //! it adds only the socket calls and wait-free rings, whose RT side `tests/rt_no_alloc.rs`
 //! checks.)
 
@@ -9,6 +9,7 @@ use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, vio
 use common::repo_path;
 use fri_protocol::{CMD_SIZE, ControlStrategy, FriState, Header, MsrDatagram, Quality};
 use lwrd::daemon::{DaemonConfig, Request, State};
+use lwrd::trajectory::{Plan, Upload};
 use std::hint::black_box;
 
 #[global_allocator]
@@ -19,9 +20,11 @@ fn steady_cycles_do_not_allocate() {
     let mut config = DaemonConfig::load(&repo_path("config/lwrd.toml")).unwrap();
     // The scripted KRC does not follow the motion: no task-error bounds here.
     config.safety.task_error_bound.clear();
-    let (_, mut session) = config.build().unwrap();
-    let setup = lwrd::paper::Setup::new(&repo_path("config")).unwrap();
-    let trajectory = lwrd::paper::lwr_exp1(&setup, false, 12.0).unwrap()[0].trajectory;
+    let (model, mut session) = config.build().unwrap();
+    let text = std::fs::read_to_string(repo_path("config/trajectory-exp1.json")).unwrap();
+    let upload = Upload::from_json(&text, &config.trajectory).unwrap();
+    let hierarchy = session.controller().hierarchy().clone();
+    let (plan, _) = Plan::build(&upload, &hierarchy, &model, &config.trajectory).unwrap();
     let q0: [f32; 7] = [-0.7, -0.554, 0.22, 1.45, -0.24, -1.1, 0.4];
     let mut msr = MsrDatagram { header: Header::msr(0, 0), ..MsrDatagram::default() };
     msr.interface.state = FriState::Monitor;
@@ -43,22 +46,23 @@ fn steady_cycles_do_not_allocate() {
     // Warm-up, which may allocate: engage and start the motion.
     for k in 0..10 {
         next(&mut msr, k);
-        session.on_measurement(&msr);
+        session.on_measurement(&msr, None);
     }
     session.request(Request::Start);
     msr.interface.state = FriState::Command;
     for k in 10..800 {
         next(&mut msr, k);
-        session.on_measurement(&msr);
+        session.on_measurement(&msr, None);
     }
     assert_eq!(session.state(), State::Running);
-    session.start_trajectory(trajectory);
+    let plan = plan.begin(session.desired()).unwrap();
+    session.start_trajectory();
     let mut out = [0u8; CMD_SIZE];
     reset_violation_count();
     assert_no_alloc(|| {
         for k in 800..10_800 {
             next(&mut msr, k);
-            let cmd = session.on_measurement(black_box(&msr)).expect("answered");
+            let cmd = session.on_measurement(black_box(&msr), Some(&plan)).expect("answered");
             cmd.encode(&mut out);
             black_box(&out);
         }

@@ -4,8 +4,7 @@
 
 mod common;
 
-use common::repo_path;
-use common::udp::{SimKrc, daemon};
+use common::udp::{SimKrc, daemon, start_exp1};
 use lwrd::daemon::{Request, State};
 use std::time::Duration;
 
@@ -38,11 +37,8 @@ fn handshake_hold_track_and_stop_over_udp() {
     assert!(drift < 1e-3, "the hold drifted by {drift} rad");
     assert!(held.fault.is_none(), "{:?}", held.fault);
     let _ = (t0, t_robot);
-    // Experiment #1's motion, 5 s.
-    let runs =
-        lwrd::paper::lwr_exp1(&lwrd::paper::Setup::new(&repo_path("config")).unwrap(), false, 5.0)
-            .unwrap();
-    d.start_trajectory(runs[0].trajectory).unwrap();
+    // Experiment #1's motion (the first 5 s of it).
+    start_exp1(&mut d);
     let mut max_error = [0.0f64; 3];
     let tracked = d
         .wait_for(

@@ -24,7 +24,9 @@ fn config(dir: &std::path::Path, port: u16) -> std::path::PathBuf {
         .replace("\"hierarchy-lwr.toml\"", &format!("{:?}", config_dir.join("hierarchy-lwr.toml")))
         .replace("\"../models/", &format!("\"{}/", repo_path("models").display()));
     let text = format!(
-        "{text}\n[rt]\nrequire_rt = false\nlock_memory = false\n\n[fri]\nbind = \"127.0.0.1:{port}\"\nreceive_timeout_ms = 50\n"
+        "{text}\n[rt]\nrequire_rt = false\nlock_memory = false\n\n[fri]\nbind = \"127.0.0.1:{port}\"\nreceive_timeout_ms = 50\n\n\
+         [socket]\npath = {:?}\n",
+        dir.join("lwrd.sock")
     );
     let path = dir.join("lwrd.toml");
     std::fs::write(&path, text).unwrap();
@@ -85,7 +87,7 @@ fn ready_watchdog_and_sigterm_stop() {
     let krc = SimKrc::spawn(format!("127.0.0.1:{port}").parse().unwrap(), "");
     let deadline = Instant::now() + Duration::from_secs(60);
     let mut log = Vec::new();
-    while !log.iter().any(|l: &String| l.contains("→ Running")) {
+    while !log.iter().any(|l: &String| l.contains("to=Running")) {
         assert!(Instant::now() < deadline, "never running: {log:?}");
         if let Ok(line) = lines.recv_timeout(Duration::from_millis(100)) {
             log.push(line);
@@ -94,15 +96,46 @@ fn ready_watchdog_and_sigterm_stop() {
     let running = messages(&notify, Duration::from_millis(500));
     assert!(running.iter().filter(|m| m.contains("WATCHDOG=1")).count() >= 2, "{running:?}");
 
+    // `lwrd ctl` reaches it through the control socket.
+    let ctl = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_lwrd"))
+            .args(["ctl", "--socket"])
+            .arg(dir.join("lwrd.sock"))
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (ok, out, err) = ctl(&["--json", "status"]);
+    assert!(ok, "{err}");
+    let status: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(status["state"], "Running", "{status}");
+    let (ok, out, _) = ctl(&["status"]);
+    assert!(ok && out.starts_with("Running"), "{out}");
+    let (ok, _, err) = ctl(&["recover"]);
+    assert!(!ok && err.contains("WrongState") && err.contains("Running"), "{err}");
+    let (ok, out, err) = ctl(&["upload", "--start"]
+        .iter()
+        .copied()
+        .chain([repo_path("config/trajectory-exp1.json").to_str().unwrap()])
+        .collect::<Vec<_>>());
+    assert!(ok, "{err}");
+    assert!(out.contains("uploaded") && out.contains("start:"), "{out}");
+
     // SIGTERM: blend out, friStop, STOPPING=1, exit 0.
     // SAFETY: kill(2) on our own child's pid.
     assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
     let status = child.wait().unwrap();
-    log.extend(lines.try_iter());
+    log.extend(lines.iter()); // to the end of its stderr
     assert!(status.success(), "exit {status:?}; log {log:?}");
     let last = messages(&notify, Duration::from_millis(100));
     assert!(last.iter().any(|m| m.contains("STOPPING=1")), "{last:?}");
     assert!(log.iter().any(|l| l.contains("stopped after") && l.contains("Monitoring")), "{log:?}");
+    assert!(!dir.join("lwrd.sock").exists(), "the socket file is removed at exit");
     let summary = krc.stop();
     assert_eq!(summary.state, lwrd::fri_protocol::FriState::Monitor, "friStop: {summary:?}");
     assert_eq!(summary.krc.checks, [0; 10], "{summary:?}");

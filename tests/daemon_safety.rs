@@ -6,17 +6,9 @@
 
 mod common;
 
-use common::repo_path;
-use common::udp::{LONG, SimKrc, daemon, engage, run_for};
+use common::udp::{LONG, SimKrc, daemon, engage, run_for, start_exp1};
 use lwrd::daemon::{CycleRecord, Daemon, DaemonConfig, FAULT_EVIDENCE, Fault, Request, State};
 use lwrd::fri_protocol::FriState;
-
-/// Experiment #1's motion (12 s) for the running daemon.
-fn exp1(d: &mut Daemon) {
-    let setup = lwrd::paper::Setup::new(&repo_path("config")).unwrap();
-    let runs = lwrd::paper::lwr_exp1(&setup, false, 12.0).unwrap();
-    d.start_trajectory(runs[0].trajectory).unwrap();
-}
 
 /// Runs the motion under `edit`ed limits and returns the records and the final status,
 /// after `cycles` cycles of it (or the first fault's `Faulted`).
@@ -30,7 +22,7 @@ fn track_under(
     let krc = SimKrc::spawn_with(d.local_addr(), sim, sets);
     let mut records = Vec::new();
     let engaged = engage(&mut d, &mut records);
-    exp1(&mut d);
+    start_exp1(&mut d);
     let until = engaged.counters.cycles + cycles;
     let end = d
         .wait_for(

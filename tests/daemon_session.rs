@@ -66,7 +66,7 @@ fn monitor_mode_mirrors_and_sends_no_torque() {
     assert_eq!(s.state(), State::Waiting);
     for _ in 0..50 {
         let msr = krc.msr();
-        let cmd = s.on_measurement(&msr).expect("every new measurement is answered");
+        let cmd = s.on_measurement(&msr, None).expect("every new measurement is answered");
         assert_eq!(cmd.header.refl_seq_count, msr.header.send_seq_count, "reflects the counter");
         assert_eq!(cmd.command.flags, CommandFlags::JOINT_IMPEDANCE, "flags fixed");
         assert_eq!(cmd.command.jnt_pos, msr.data.mirror_jnt_pos(), "mirrored");
@@ -78,14 +78,14 @@ fn monitor_mode_mirrors_and_sends_no_torque() {
     assert_eq!(s.state(), State::Monitoring);
     // A duplicate is not answered.
     krc.seq = krc.seq.wrapping_sub(1);
-    assert!(s.on_measurement(&krc.msr()).is_none());
+    assert!(s.on_measurement(&krc.msr(), None).is_none());
     assert_eq!(s.counters().ignored, 1);
 }
 
 #[test]
 fn start_engage_run_and_stop() {
     let (mut s, mut krc) = (session(), Krc::new());
-    let step = |s: &mut Session, krc: &mut Krc| s.on_measurement(&krc.msr()).unwrap();
+    let step = |s: &mut Session, krc: &mut Krc| s.on_measurement(&krc.msr(), None).unwrap();
     step(&mut s, &mut krc);
     s.request(Request::Start);
     let cmd = step(&mut s, &mut krc);
@@ -140,24 +140,24 @@ fn start_engage_run_and_stop() {
 #[test]
 fn faults_brake_then_refuse_motion_until_recovered() {
     let (mut s, mut krc) = (session(), Krc::new());
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     s.request(Request::Start);
     krc.state = FriState::Command;
     for _ in 0..700 {
-        s.on_measurement(&krc.msr());
+        s.on_measurement(&krc.msr(), None);
     }
     assert_eq!(s.state(), State::Running);
     // A NaN in the measurement.
     let mut bad = krc.msr();
     bad.data.msr_jnt_pos[3] = f32::NAN;
-    let cmd = s.on_measurement(&bad).unwrap();
+    let cmd = s.on_measurement(&bad, None).unwrap();
     assert!(cmd.check_finite().is_ok(), "never a non-finite value on the wire");
     assert_eq!(s.state(), State::Braking);
     assert_eq!(s.fault(), Some(Fault::NonFiniteInput { field: "data.msr_jnt_pos", index: 3 }));
     // Braking: joint damping only, then friStop; the KRC goes to MON: Faulted.
     let mut asked_stop = false;
     for _ in 0..700 {
-        let cmd = s.on_measurement(&krc.msr()).unwrap();
+        let cmd = s.on_measurement(&krc.msr(), None).unwrap();
         if cmd.krl.int_data[15] == krl::STOP {
             asked_stop = true;
             krc.state = FriState::Monitor;
@@ -167,10 +167,10 @@ fn faults_brake_then_refuse_motion_until_recovered() {
     assert_eq!(s.state(), State::Faulted);
     // Start is refused while faulted; recover goes back to Monitoring.
     s.request(Request::Start);
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     assert_eq!(s.state(), State::Faulted);
     s.request(Request::Recover);
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     assert_eq!(s.state(), State::Monitoring);
     assert_eq!(s.fault(), None);
 }
@@ -178,24 +178,24 @@ fn faults_brake_then_refuse_motion_until_recovered() {
 #[test]
 fn krc_leaving_command_mode_and_missing_packets_fault() {
     let (mut s, mut krc) = (session(), Krc::new());
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     s.request(Request::Start);
     krc.state = FriState::Command;
     for _ in 0..10 {
-        s.on_measurement(&krc.msr());
+        s.on_measurement(&krc.msr(), None);
     }
     krc.power = 0;
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     assert!(matches!(s.fault(), Some(Fault::KrcLeftCommand { power: 0, .. })), "{:?}", s.fault());
     // A fresh session: a gap of 5 sequence numbers while commanding.
     let (mut s, mut krc) = (session(), Krc::new());
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     s.request(Request::Start);
     krc.state = FriState::Command;
-    s.on_measurement(&krc.msr());
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
+    s.on_measurement(&krc.msr(), None);
     krc.seq = krc.seq.wrapping_add(5);
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     assert_eq!(s.fault(), Some(Fault::MissedPackets { missed: 5, allowed: 3 }));
     assert_eq!(s.counters().missed, 5);
 }
@@ -203,11 +203,11 @@ fn krc_leaving_command_mode_and_missing_packets_fault() {
 /// Engages a session against the scripted KRC and runs it until Running.
 fn running(mut s: Session) -> (Session, Krc) {
     let mut krc = Krc::new();
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     s.request(Request::Start);
     krc.state = FriState::Command;
     for _ in 0..700 {
-        s.on_measurement(&krc.msr());
+        s.on_measurement(&krc.msr(), None);
     }
     assert_eq!(s.state(), State::Running, "{:?}", s.fault());
     (s, krc)
@@ -220,7 +220,7 @@ fn each_guard_faults_with_its_numbers() {
     let (mut s, mut krc) = running(session_with(|c| c.task_error_bound[0] = 0.01));
     for _ in 0..200 {
         krc.q[0] += 0.0005;
-        s.on_measurement(&krc.msr());
+        s.on_measurement(&krc.msr(), None);
     }
     assert!(
         matches!(s.fault(), Some(Fault::TaskError { level: 1, bound: 0.01, .. })),
@@ -230,17 +230,17 @@ fn each_guard_faults_with_its_numbers() {
     // Position margin: joint 4 at 0.03 rad from its limit of 120°.
     let (mut s, mut krc) = running(session());
     krc.q[3] = (120f32.to_radians()) - 0.03;
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     assert!(matches!(s.fault(), Some(Fault::PositionLimit { joint: 3, .. })), "{:?}", s.fault());
     // Velocity guard: a jump of 0.01 rad in one millisecond is 10 rad/s.
     let (mut s, mut krc) = running(session());
     krc.q[5] += 0.01;
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     assert!(matches!(s.fault(), Some(Fault::VelocityLimit { joint: 5, .. })), "{:?}", s.fault());
     // Quality below OK while commanding.
     let (mut s, mut krc) = running(session());
     krc.quality = Quality::Bad;
-    s.on_measurement(&krc.msr());
+    s.on_measurement(&krc.msr(), None);
     assert_eq!(s.fault(), Some(Fault::Quality { quality: Quality::Bad, minimum: Quality::Ok }));
 }
 
@@ -251,10 +251,10 @@ fn torques_are_saturated_and_rate_limited_and_counted() {
         c.torque_rate_limit = 100.0;
     }));
     // A growing error (0.5 rad/s on joint 2): the law soon asks for more than 0.5 N·m.
-    let mut last = s.on_measurement(&krc.msr()).unwrap().command.add_jnt_trq;
+    let mut last = s.on_measurement(&krc.msr(), None).unwrap().command.add_jnt_trq;
     for _ in 0..100 {
         krc.q[1] += 0.0005;
-        let cmd = s.on_measurement(&krc.msr()).unwrap();
+        let cmd = s.on_measurement(&krc.msr(), None).unwrap();
         for k in 0..7 {
             assert!(cmd.command.add_jnt_trq[k].abs() <= 0.5 + 1e-6, "saturated");
             assert!(

@@ -497,6 +497,11 @@ impl<const N: usize> Hierarchy<N> {
         &self.stiffness
     }
 
+    /// The stiffness and the levels, for [`Hierarchy::set_gains`].
+    pub(crate) fn gains_mut(&mut self) -> (&mut SMatrix<f64, N, N>, &mut [Level]) {
+        (&mut self.stiffness, &mut self.levels)
+    }
+
     /// The block-diagonal constant damping (zero blocks for damping-ratio levels).
     pub fn constant_damping(&self) -> &SMatrix<f64, N, N> {
         &self.damping

@@ -211,6 +211,11 @@ impl<const N: usize> Controller<N> {
         &self.hierarchy
     }
 
+    /// The hierarchy, to change its gains ([`Hierarchy::set_gains`]).
+    pub fn hierarchy_mut(&mut self) -> &mut Hierarchy<N> {
+        &mut self.hierarchy
+    }
+
     /// The law.
     pub fn law(&self) -> Law {
         self.law

@@ -17,6 +17,7 @@
 
 mod decoupling;
 mod desired;
+mod gains;
 mod hierarchy;
 mod law;
 mod report;
@@ -25,6 +26,7 @@ mod velocity;
 
 pub use decoupling::Decoupling;
 pub use desired::{DesiredConfig, LevelDesired};
+pub use gains::Gains;
 pub use hierarchy::{
     Damping, GainConfig, Hierarchy, HierarchyConfig, JointRef, Level, LevelConfig,
 };

@@ -233,6 +233,12 @@ pub struct DaemonConfig {
     /// `[fri]`: the FRI socket.
     #[serde(default)]
     pub fri: crate::rt::FriSocketConfig,
+    /// `[trajectory]`: bounds and size limits of uploaded trajectories.
+    #[serde(default)]
+    pub trajectory: crate::trajectory::TrajectoryLimits,
+    /// `[socket]`: the control socket.
+    #[serde(default)]
+    pub socket: crate::ipc::SocketConfig,
     /// The file's folder, for relative paths.
     #[serde(skip)]
     pub dir: PathBuf,
@@ -253,7 +259,17 @@ impl DaemonConfig {
         let mut table: toml::Table =
             toml::from_str(&text).map_err(|e| file(e.message().to_owned()))?;
         table.retain(|k, _| {
-            matches!(k, "controller" | "model" | "session" | "safety" | "rt" | "fri")
+            matches!(
+                k,
+                "controller"
+                    | "model"
+                    | "session"
+                    | "safety"
+                    | "rt"
+                    | "fri"
+                    | "trajectory"
+                    | "socket"
+            )
         });
         let mut config: Self = toml::Value::Table(table)
             .try_into()

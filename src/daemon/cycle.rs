@@ -13,18 +13,30 @@
 //! are the socket's `recvfrom`/`sendto` and the monotonic clock.
 
 use super::session::{Counters, Fault, N, Request, Session, State};
+use crate::control::{Desired, Gains};
 use crate::model::Model;
-use crate::paper::Trajectory;
 use crate::rt::{CycleTimes, FriSocket, PayloadPoll, RecvError, RtEnd, TimingStats};
+use crate::trajectory::Plan;
 use fri_protocol::{CMD_SIZE, FriState, InterfaceStatistics, MsrDatagram, Quality};
 use nalgebra::SVector;
 use std::time::{Duration, Instant};
 
 /// What the non-RT side sends the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LoopCommand {
-    /// A session request (start, stop, recover).
+    /// A session request (engage, disengage, recover).
     Session(Request),
+    /// Decelerate the trajectory to a hold over this long [s].
+    StopTrajectory(f64),
+    /// Hold the current desired values at once; the trajectory goes back to the host.
+    Hold,
+    /// Ramp the gains to these over `ramp` seconds.
+    SetGains {
+        /// The gains at the end of the ramp.
+        gains: Gains<N>,
+        /// Ramp time [s].
+        ramp: f64,
+    },
     /// Leave the loop as soon as the robot is not commanded (after a stop if needed).
     Shutdown,
 }
@@ -81,6 +93,8 @@ pub struct Status {
     pub records_dropped: u64,
     /// Time into the active trajectory [s], if any.
     pub trajectory_time: Option<f64>,
+    /// The desired values of the last cycle (where a new trajectory must begin).
+    pub desired: Desired<N>,
     /// Iterations of the loop: measurements, rejected datagrams and receive timeouts alike
     /// (what the systemd watchdog feeds on: it advances while the loop is alive, robot or
     /// not).
@@ -112,6 +126,7 @@ impl Status {
             send_errors: 0,
             records_dropped: 0,
             trajectory_time: None,
+            desired: Desired::default(),
             iterations: 0,
             running: true,
         }
@@ -289,7 +304,7 @@ impl CycleRecord {
 pub const SHUTDOWN_SILENCE: Duration = Duration::from_millis(200);
 
 /// The RT end of the loop's channels.
-pub type LoopEnd = RtEnd<LoopCommand, Status, CycleRecord, Trajectory<N>>;
+pub type LoopEnd = RtEnd<LoopCommand, Status, CycleRecord, Plan<N>>;
 
 /// Why the loop ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -326,13 +341,17 @@ pub fn run(
         while let Some(command) = end.pop_command() {
             match command {
                 LoopCommand::Session(request) => session.request(request),
+                LoopCommand::StopTrajectory(seconds) => session.stop_trajectory(seconds),
+                LoopCommand::SetGains { gains, ramp } => session.ramp_gains(gains, ramp),
+                LoopCommand::Hold => {
+                    session.hold();
+                    end.release_payload();
+                }
                 LoopCommand::Shutdown => shutdown = true,
             }
         }
-        if end.poll_payload() == PayloadPoll::Swapped
-            && let Some(trajectory) = end.payload()
-        {
-            session.start_trajectory(*trajectory);
+        if end.poll_payload() == PayloadPoll::Swapped {
+            session.start_trajectory();
         }
         if shutdown {
             match session.state() {
@@ -355,7 +374,9 @@ pub fn run(
                 let time = (received.at - start).as_secs_f64();
                 match MsrDatagram::decode(&buf[..received.len]) {
                     Ok(msr) => {
-                        let Some(cmd) = session.on_measurement(&msr) else { continue };
+                        let Some(cmd) = session.on_measurement(&msr, end.payload()) else {
+                            continue;
+                        };
                         cmd.encode(&mut out);
                         let compute_end = Instant::now();
                         if socket.send_to(&out, received.from).is_err() {
@@ -405,8 +426,11 @@ pub fn run(
                 silent = silent.saturating_add(1);
                 let periods = (timeout.as_secs_f64() / session.period()).round().max(1.0) as u32;
                 session.on_silence(periods);
-                for _ in 0..periods {
-                    status.timing.record_miss();
+                // Misses count once the robot has been heard from.
+                if session.state() != State::Waiting {
+                    for _ in 0..periods {
+                        status.timing.record_miss();
+                    }
                 }
                 status.timing.restart_period();
             }
@@ -418,6 +442,7 @@ pub fn run(
         status.time = session.time();
         status.records_dropped = end.records_dropped();
         status.trajectory_time = session.trajectory_time();
+        status.desired = *session.desired();
         status.iterations += 1;
         end.publish_status(&status);
     };

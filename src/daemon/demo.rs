@@ -1,23 +1,26 @@
-//! `lwrd demo` and `lwrd run`: the daemon's two front ends for now.
+//! The daemon's front ends.
 //!
 //! - [`demo`]: the simulated KRC ([`crate::sim::peer`], real time or lockstep) and the
-//!   daemon in one process over loopback UDP; engage; the paper's experiment #1 motion; a
-//!   live one-line status; a summary (errors per level, timing, faults).
-//! - [`run`]: the daemon alone on the robot PC: RT thread and socket from the configuration,
-//!   `READY=1` to systemd, watchdog pings only while cycles advance, SIGTERM → blend out,
-//!   `friStop`, exit 0. (The control socket that starts motions comes with its own issue;
-//!   `--start` engages and holds the pose.)
+//!   daemon with its control socket in one process over loopback UDP; then, as a client of
+//!   that socket, like any user: engage, upload `config/trajectory-exp1.json` (the paper's
+//!   experiment #1), start it, a live one-line status, disengage; a summary (errors per
+//!   level, timing, faults).
+//! - [`run`]: the daemon on the robot PC: RT thread, FRI socket and control socket from the
+//!   configuration, `READY=1` to systemd, watchdog pings while the loop goes round,
+//!   SIGTERM → blend out, `friStop`, exit 0.
+//! - [`bench_loop`]: `lwrd bench loop`, the loop's timing against the simulated KRC.
 
-use super::{Daemon, DaemonConfig, DaemonError, Request, State, Status};
-use crate::paper::{self, Setup};
+use super::{Daemon, DaemonConfig, Request, State, Status};
+use crate::ipc::protocol::Method;
+use crate::ipc::{Client, Service, ctl};
 use crate::rt::{ShutdownSignal, Watchdog, notify_ready, notify_stopping};
 use crate::sim::peer::{Clock, Overrides, Peer, SimConfig, Summary};
+use serde_json::{Value, json};
 use std::error::Error;
-use std::io::Write;
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 type Result<T> = std::result::Result<T, Box<dyn Error>>;
 
@@ -42,37 +45,30 @@ fn spawn_peer(
     })
 }
 
-fn line(status: &Status) -> String {
-    let errors: Vec<String> =
-        (0..status.levels).map(|i| format!("{:.2e}", status.level_error[i])).collect();
-    let p99 = status.timing.latency.percentile(99.0).map_or(0.0, |d| d.as_secs_f64() * 1e6);
-    format!(
-        "{:<10} cycle {:>6}  t {:>6.2} s  {:?}/{:?}  latency p99 {:>5.0} µs  missed {}  errors [{}]",
-        format!("{:?}", status.state),
-        status.counters.cycles,
-        status.time,
-        status.fri_state,
-        status.quality,
-        p99,
-        status.timing.missed,
-        errors.join(", ")
-    )
-}
-
-/// Runs the demo with the daemon configuration `daemon_config` and the peer's `sim_config`.
+/// Runs the demo with the daemon configuration `daemon_config`, the peer's `sim_config`
+/// and the trajectory file `trajectory`, for at most `duration` seconds of it.
 ///
 /// # Errors
-/// A configuration that does not load, a socket that does not bind, or a session that does
-/// not reach its states in time.
-pub fn demo(daemon_config: &Path, sim_config: &Path, lockstep: bool, duration: f64) -> Result<()> {
+/// A configuration that does not load, a socket that does not bind, a trajectory the
+/// daemon refuses, or a session that does not reach its states in time.
+pub fn demo(
+    daemon_config: &Path,
+    sim_config: &Path,
+    trajectory: &Path,
+    lockstep: bool,
+    duration: f64,
+) -> Result<()> {
     let mut config = DaemonConfig::load(daemon_config)?;
     config.fri.bind = "127.0.0.1:0".parse()?;
     config.fri.robot = None;
-    let mut daemon = Daemon::spawn(&config)?;
+    // A private socket, so that the demo never meets a daemon running on this machine.
+    let dir = std::env::temp_dir().join(format!("lwrd-demo-{}", std::process::id()));
+    config.socket.path = Some(dir.join("lwrd.sock"));
+    let daemon = Daemon::spawn(&config)?;
     let report = daemon.rt_report();
+    let fri = daemon.local_addr();
     println!(
-        "lwrd demo: daemon on {}, RT thread {} priority {}{}",
-        daemon.local_addr(),
+        "lwrd demo: daemon on {fri}, RT thread {} priority {}{}",
         report.policy.name(),
         report.priority,
         if report.is_realtime() {
@@ -84,83 +80,69 @@ pub fn demo(daemon_config: &Path, sim_config: &Path, lockstep: bool, duration: f
     let mut sim = SimConfig::load(sim_config)?;
     let clock = if lockstep { Clock::Lockstep } else { Clock::Realtime };
     sim.apply(&Overrides {
-        remote: Some(daemon.local_addr()),
+        remote: Some(fri),
         clock: Some(clock),
         quiet: true,
         ..Overrides::default()
     });
     let peer = Peer::new(&sim)?;
     println!("simulated KRC on {} ({clock:?} clock), {}", peer.local_addr()?, sim_config.display());
+    let service = Service::start(daemon, &config.socket, None)?;
+    println!("control socket {}", service.socket_path().display());
     let stop = Arc::new(AtomicBool::new(false));
     let peer = spawn_peer(peer, Arc::clone(&stop), config.rt.priority);
 
-    let outcome = drive(&mut daemon, duration);
-    let (_, last) = daemon.shutdown()?;
+    let outcome = drive(service.socket_path(), trajectory, duration);
+    let last = service.stop()?;
     stop.store(true, Ordering::Relaxed);
     let summary: Summary = peer.join().map_err(|_| "the simulated KRC panicked")??;
+    let _ = std::fs::remove_dir(&dir);
     outcome?;
-    println!("\n{}", line(&last));
     summarise(&last, &summary);
     Ok(())
 }
 
-/// Waits (up to a minute) until the session is in `state`, showing the status meanwhile.
-fn wait_state(
-    daemon: &mut Daemon,
-    what: &'static str,
-    state: State,
-    show: &mut impl FnMut(&Status),
-) -> Result<Status> {
-    Ok(daemon.wait_for(
-        what,
-        Duration::from_secs(60),
-        |_| {},
-        |s| {
-            show(s);
-            s.state == state
-        },
-    )?)
-}
-
-fn drive(daemon: &mut Daemon, duration: f64) -> Result<()> {
-    let mut out = std::io::stdout();
-    let mut last_print = Instant::now();
-    let mut show = |status: &Status| {
-        if last_print.elapsed() > Duration::from_millis(100) {
-            last_print = Instant::now();
-            print!("\r{}", line(status));
-            out.flush().ok();
-        }
-    };
-    wait_state(daemon, "the KRC in monitor mode", State::Monitoring, &mut show)?;
-    daemon.request(Request::Start)?;
-    wait_state(daemon, "Running", State::Running, &mut show)?;
-    let setup = Setup::new(Path::new("config"))?;
-    let mut runs = paper::lwr_exp1(&setup, false, duration)?;
-    daemon.start_trajectory(runs.remove(0).trajectory)?;
-    let mut max_error = [0.0f64; 7];
-    let status = daemon.wait_for(
+/// The demo as a client of the control socket.
+fn drive(socket: &Path, trajectory: &Path, duration: f64) -> Result<()> {
+    let mut client = Client::connect(socket)?;
+    let minute = Duration::from_secs(60);
+    let state = |s: &Value, name: &str| s["state"] == name;
+    ctl::wait_until(&mut client, "monitor mode", minute, true, |s| state(s, "Monitoring"))?;
+    client.call("engage", None)?;
+    ctl::wait_until(&mut client, "Running", minute, true, |s| state(s, "Running"))?;
+    let uploaded = client.call("upload", Some(ctl::upload_params(trajectory)?))?;
+    let id = uploaded["id"].as_u64().ok_or("upload returned no id")?;
+    let length = uploaded["summary"]["duration"].as_f64().unwrap_or(duration);
+    println!("\nuploaded {} as trajectory {id}: {:.1} s", trajectory.display(), length);
+    client.call("start", Some(json!({"id": id})))?;
+    let until = duration.min(length);
+    let mut max_error: Vec<f64> = Vec::new();
+    let done = ctl::wait_until(
+        &mut client,
         "the end of the motion",
-        Duration::from_secs_f64(duration * 10.0 + 30.0),
-        |_| {},
+        Duration::from_secs_f64(until * 10.0 + 30.0),
+        true,
         |s| {
-            show(s);
-            for (m, e) in max_error.iter_mut().zip(&s.level_error) {
-                *m = m.max(*e);
+            if let Some(levels) = s["levels"].as_array() {
+                max_error.resize(levels.len(), 0.0);
+                for (m, l) in max_error.iter_mut().zip(levels) {
+                    *m = m.max(l["error"].as_f64().unwrap_or(0.0));
+                }
             }
-            s.fault.is_some() || s.trajectory_time.is_some_and(|t| t >= duration)
+            !s["fault"].is_null() || s["trajectory"]["time"].as_f64().is_some_and(|t| t >= until)
         },
     )?;
-    if let Some(fault) = status.fault {
+    println!();
+    if let Some(fault) = done["fault"]["message"].as_str() {
         return Err(format!("fault: {fault}").into());
     }
-    println!();
     let names = ["tcp translation [m]", "tcp orientation [rad]", "joint 1 [rad]"];
-    for (i, m) in max_error.iter().take(status.levels).enumerate() {
+    for (i, m) in max_error.iter().enumerate() {
         println!("  max error, level {} ({}): {:.3e}", i + 1, names.get(i).unwrap_or(&""), m);
     }
-    daemon.request(Request::Stop)?;
-    wait_state(daemon, "monitor mode again", State::Monitoring, &mut show)?;
+    client.call("disengage", None)?;
+    ctl::wait_until(&mut client, "monitor mode again", minute, true, |s| state(s, "Monitoring"))?;
+    println!();
     Ok(())
 }
 
@@ -189,57 +171,53 @@ fn summarise(status: &Status, peer: &Summary) {
     );
 }
 
-/// `lwrd run`: the daemon on the robot PC until SIGTERM.
+/// `lwrd run`: the daemon on the robot PC until SIGTERM; `start` engages as soon as the
+/// robot is in monitor mode.
 ///
 /// # Errors
 /// A configuration, socket or RT set-up that fails (with `require_rt`, a refused SCHED_FIFO).
 pub fn run(config_path: &Path, start: bool) -> Result<()> {
     let config = DaemonConfig::load(config_path)?;
     let signal = ShutdownSignal::install()?;
-    let mut daemon = Daemon::spawn(&config)?;
+    let daemon = Daemon::spawn(&config)?;
     let report = daemon.rt_report();
-    eprintln!(
-        "lwrd: FRI socket {}, RT thread {} priority {}",
-        daemon.local_addr(),
-        report.policy.name(),
-        report.priority
+    tracing::info!(
+        fri = %daemon.local_addr(), policy = report.policy.name(), priority = report.priority,
+        "lwrd: RT thread up"
     );
     for warning in &report.warnings {
-        eprintln!("lwrd: WARNING: {warning}");
+        tracing::warn!("{warning}");
     }
+    let service = Service::start(daemon, &config.socket, Watchdog::from_env())?;
+    tracing::info!(socket = %service.socket_path().display(), "control socket up");
     notify_ready()?;
-    let mut watchdog = Watchdog::from_env();
-    let mut started = false;
-    let mut last_state = State::Waiting;
+    let mut engaged = !start;
     while !signal.requested() {
-        let status = daemon.status();
-        if status.state != last_state {
-            eprintln!(
-                "lwrd: {:?} → {:?}{}",
-                last_state,
-                status.state,
-                status.fault.map(|f| format!(" ({f})")).unwrap_or_default()
-            );
-            last_state = status.state;
-        }
-        if start && !started && status.state == State::Monitoring {
-            daemon.request(Request::Start)?;
-            started = true;
-        }
-        if let Some(w) = &mut watchdog {
-            w.tick(status.iterations, Instant::now())?;
-        }
-        if !status.running {
+        if service.is_finished() {
             return Err("the real-time loop stopped".into());
         }
-        daemon.drain_records(|_| {});
+        if !engaged {
+            let status = service.call(Method::Status)?;
+            if status["state"] == "Monitoring" {
+                service.call(Method::Engage)?;
+                engaged = true;
+            }
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
-    eprintln!("lwrd: stopping (blend out, friStop)");
+    tracing::info!("stopping (blend out, friStop)");
     notify_stopping()?;
-    let (_, last) = daemon.shutdown().map_err(|e: DaemonError| e.to_string())?;
-    eprintln!("lwrd: stopped after {} cycles in state {:?}", last.counters.cycles, last.state);
+    let last = service.stop()?;
+    tracing::info!(
+        cycles = last.counters.cycles, state = ?last.state,
+        "stopped after {} cycles in state {:?}", last.counters.cycles, last.state
+    );
     Ok(())
+}
+
+/// Waits (up to a minute) until the session is in `state`.
+fn wait_state(daemon: &mut Daemon, what: &'static str, state: State) -> Result<Status> {
+    Ok(daemon.wait_for(what, Duration::from_secs(60), |_| {}, |s| s.state == state)?)
 }
 
 /// The loop's timing figures, as `lwrd bench loop` prints them.
@@ -278,9 +256,9 @@ pub fn bench_loop(daemon_config: &Path, sim_config: &Path, seconds: f64) -> Resu
     let stop = Arc::new(AtomicBool::new(false));
     let peer = spawn_peer(peer, Arc::clone(&stop), config.rt.priority);
     let measured = (|| -> Result<(Status, Status)> {
-        wait_state(&mut daemon, "monitor mode", State::Monitoring, &mut |_| {})?;
+        wait_state(&mut daemon, "monitor mode", State::Monitoring)?;
         daemon.request(Request::Start)?;
-        let first = wait_state(&mut daemon, "Running", State::Running, &mut |_| {})?;
+        let first = wait_state(&mut daemon, "Running", State::Running)?;
         std::thread::sleep(Duration::from_secs_f64(seconds));
         Ok((first, daemon.status()))
     })();

@@ -5,9 +5,12 @@
 use super::config::{ConfigError, DaemonConfig};
 use super::cycle::{self, CycleRecord, Exit, FaultOutput, FaultReport, LoopCommand, Status};
 use super::session::{N, Request, State};
-use crate::paper::Trajectory;
+use crate::control::{Gains, Hierarchy};
+use crate::model::Model;
 use crate::rt::{self, FriSocket, HostEnd, RtReport, RtThread};
+use crate::trajectory::{Plan, Summary, TrajectoryError, TrajectoryLimits, Upload};
 use std::net::SocketAddr;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// What can go wrong starting or driving a daemon.
@@ -41,6 +44,9 @@ pub enum DaemonError {
         /// The fault then.
         fault: Option<super::Fault>,
     },
+    /// A trajectory that does not fit the current pose.
+    #[error("trajectory: {0}")]
+    Trajectory(#[from] TrajectoryError),
     /// The RT thread panicked.
     #[error("the real-time thread panicked")]
     Panicked,
@@ -49,10 +55,13 @@ pub enum DaemonError {
 /// A running daemon (the non-RT side's handle).
 #[derive(Debug)]
 pub struct Daemon {
-    host: HostEnd<LoopCommand, Status, CycleRecord, Trajectory<N>>,
+    host: HostEnd<LoopCommand, Status, CycleRecord, Plan<N>>,
     thread: RtThread<Exit>,
     faults: FaultOutput,
     local: SocketAddr,
+    model: Model<N>,
+    hierarchy: Hierarchy<N>,
+    limits: TrajectoryLimits,
 }
 
 impl Daemon {
@@ -62,15 +71,17 @@ impl Daemon {
     /// [`DaemonError`] naming what failed; nothing keeps running then.
     pub fn spawn(config: &DaemonConfig) -> Result<Self, DaemonError> {
         let (model, session) = config.build()?;
+        let hierarchy = session.controller().hierarchy().clone();
+        let rt_model = model.clone();
         let socket = FriSocket::bind(&config.fri)?;
         let local = socket.local_addr();
         let (end, host) =
             rt::rt_channels(&config.rt.queues, &Status::initial(Duration::from_millis(1)))?;
         let (fault_in, faults) = cycle::fault_channel();
         let thread = rt::spawn("lwrd-rt", &config.rt, move || {
-            cycle::run(socket, session, end, fault_in, model)
+            cycle::run(socket, session, end, fault_in, rt_model)
         })?;
-        Ok(Self { host, thread, faults, local })
+        Ok(Self { host, thread, faults, local, model, hierarchy, limits: config.trajectory })
     }
 
     /// The FRI socket's local address (the port the robot sends to).
@@ -91,14 +102,85 @@ impl Daemon {
         self.host.push_command(LoopCommand::Session(request)).map_err(|_| DaemonError::Busy)
     }
 
-    /// Hands a trajectory (offsets about the current pose) to the RT thread, and drops the
-    /// ones it handed back.
+    /// Hands a plan to the RT thread, which follows it from the next cycle on (it must
+    /// begin at the desired values then: [`Plan::begin`], [`Plan::with_approach`]); drops
+    /// the plans it handed back.
     ///
     /// # Errors
     /// [`DaemonError::Busy`] if the payload ring is full.
-    pub fn start_trajectory(&mut self, trajectory: Trajectory<N>) -> Result<(), DaemonError> {
+    pub fn start_plan(&mut self, plan: Box<Plan<N>>) -> Result<(), DaemonError> {
         self.host.drop_returned();
-        self.host.send_payload(Box::new(trajectory)).map_err(|_| DaemonError::Busy)
+        self.host.send_payload(plan).map_err(|_| DaemonError::Busy)
+    }
+
+    /// Validates `upload` against this daemon's hierarchy, model and trajectory limits.
+    ///
+    /// # Errors
+    /// The [`TrajectoryError`] naming the level, waypoint and value at fault.
+    pub fn plan(&self, upload: &Upload) -> Result<(Plan<N>, Summary), TrajectoryError> {
+        Plan::build(upload, &self.hierarchy, &self.model, &self.limits)
+    }
+
+    /// Reads and validates a trajectory file (`.csv`: joint space; otherwise JSON).
+    ///
+    /// # Errors
+    /// A message naming the file and what was wrong.
+    pub fn plan_file(&self, path: &Path) -> Result<(Plan<N>, Summary), String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let upload = if path.extension().is_some_and(|e| e == "csv") {
+            Upload::from_csv(&text, N, &self.limits)
+        } else {
+            Upload::from_json(&text, &self.limits)
+        };
+        upload.and_then(|u| self.plan(&u)).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// `plan` made to begin at the current desired values, directly (its start within the
+    /// start tolerance) or over an approach of `blend` seconds, and handed to the RT thread.
+    ///
+    /// # Errors
+    /// [`DaemonError::Trajectory`] when the start is too far (or the approach too fast);
+    /// [`DaemonError::Busy`] if the payload ring is full.
+    pub fn start(&mut self, plan: &Plan<N>, blend: Option<f64>) -> Result<(), DaemonError> {
+        let current = self.status().desired;
+        let plan = match blend {
+            Some(seconds) => plan.with_approach(&current, seconds)?.0,
+            None => plan.begin(&current)?,
+        };
+        self.start_plan(Box::new(plan))
+    }
+
+    /// The trajectory limits of the configuration.
+    pub fn trajectory_limits(&self) -> &TrajectoryLimits {
+        &self.limits
+    }
+
+    /// The hierarchy with the gains last set.
+    pub fn hierarchy(&self) -> &Hierarchy<N> {
+        &self.hierarchy
+    }
+
+    /// The gains last set.
+    pub fn gains(&self) -> Gains<N> {
+        self.hierarchy.gains()
+    }
+
+    /// Ramps the controller's gains to `gains` over `ramp` seconds.
+    ///
+    /// # Errors
+    /// [`DaemonError::Busy`] if the command ring is full.
+    pub fn set_gains(&mut self, gains: Gains<N>, ramp: f64) -> Result<(), DaemonError> {
+        self.command(LoopCommand::SetGains { gains, ramp })?;
+        self.hierarchy.set_gains(&gains);
+        Ok(())
+    }
+
+    /// Queues a loop command (trajectory stop or hold, session requests).
+    ///
+    /// # Errors
+    /// [`DaemonError::Busy`] if the command ring is full.
+    pub fn command(&mut self, command: LoopCommand) -> Result<(), DaemonError> {
+        self.host.push_command(command).map_err(|_| DaemonError::Busy)
     }
 
     /// The latest status snapshot.

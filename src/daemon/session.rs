@@ -35,8 +35,9 @@
 //! [`Session::on_measurement`] and [`Session::on_silence`] do not allocate, lock, log or
 //! make system calls; building a session allocates.
 
+use crate::control::Gains;
 use crate::control::{Controller, Desired, VelocityEstimator};
-use crate::paper::Trajectory;
+use crate::trajectory::Plan;
 use fri_protocol::{
     CmdDatagram, CommandData, CommandFlags, FriState, KrlData, MsrDatagram, Quality, SendCounter,
     SeqEvent, SeqTracker,
@@ -50,7 +51,7 @@ pub const N: usize = fri_protocol::NUM_JOINTS;
 type Joints = SVector<f64, N>;
 
 /// Where the session is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum State {
     /// No measurement yet (or none for a while).
     Waiting,
@@ -146,6 +147,28 @@ pub enum Fault {
     },
 }
 
+/// The time of the trajectory being followed.
+#[derive(Debug, Clone, Copy)]
+struct Tracking {
+    /// The plan's time [s] (NaN before the first cycle).
+    time: f64,
+    /// How fast it runs: 1, or less while stopping.
+    rate: f64,
+    /// Stopping over this long [s].
+    stop_time: Option<f64>,
+}
+
+/// Gains being ramped in.
+#[derive(Debug, Clone, Copy)]
+struct GainRamp {
+    from: Gains<N>,
+    to: Gains<N>,
+    /// Start [s] (NaN before the first cycle).
+    start: f64,
+    /// Length [s].
+    duration: f64,
+}
+
 /// What the non-RT side asks of the session.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Request {
@@ -238,7 +261,7 @@ pub mod krl {
 pub const REORDER_WINDOW: u16 = 64;
 
 /// Counters the status reports.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Counters {
     /// Measurements answered.
     pub cycles: u64,
@@ -271,7 +294,8 @@ pub struct Session {
     /// Time of the last measurement [s].
     last_time: f64,
     desired: Desired<N>,
-    trajectory: Option<(Trajectory<N>, f64)>,
+    tracking: Option<Tracking>,
+    gain_ramp: Option<GainRamp>,
     last_tau: Joints,
     missed_in_row: u32,
     fault: Option<Fault>,
@@ -297,7 +321,8 @@ impl Session {
             since: 0.0,
             last_time: 0.0,
             desired: Desired::default(),
-            trajectory: None,
+            tracking: None,
+            gain_ramp: None,
             last_tau: SVector::zeros(),
             missed_in_row: 0,
             fault: None,
@@ -342,20 +367,86 @@ impl Session {
         self.pending = Some(request);
     }
 
-    /// Starts `trajectory` (offsets about the current desired values) at the next cycle.
+    /// Starts following the plan passed to [`on_measurement`](Self::on_measurement) from
+    /// the next cycle on, at its time 0 (the plan was made to begin at the desired values
+    /// then: [`Plan::begin`] or [`Plan::with_approach`]).
     ///
     /// # Real-time
-    /// No allocation (a trajectory is a fixed-size value).
-    pub fn start_trajectory(&mut self, mut trajectory: Trajectory<N>) {
-        trajectory.base = self.desired;
-        self.trajectory = Some((trajectory, f64::NAN));
+    /// No allocation.
+    pub fn start_trajectory(&mut self) {
+        self.tracking = Some(Tracking { time: f64::NAN, rate: 1.0, stop_time: None });
     }
 
-    /// Whether a trajectory is active, and for how long it has run [s].
+    /// Decelerates the trajectory to a hold over `stop_time` [s]: its time runs slower and
+    /// slower (rate 1 → 0, linearly), so that the desired values come to rest on the path.
+    pub fn stop_trajectory(&mut self, stop_time: f64) {
+        if let Some(t) = &mut self.tracking {
+            t.stop_time = Some(stop_time.max(self.period));
+        }
+    }
+
+    /// Ramps the controller's gains from where they are to `gains` over `ramp` seconds
+    /// (linearly, row by row; `gains` validated by the sender).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn ramp_gains(&mut self, gains: Gains<N>, ramp: f64) {
+        let from = self.controller.hierarchy().gains();
+        self.gain_ramp = Some(GainRamp { from, to: gains, start: f64::NAN, duration: ramp });
+    }
+
+    fn apply_gain_ramp(&mut self, now: f64) {
+        let Some(ramp) = &mut self.gain_ramp else { return };
+        if ramp.start.is_nan() {
+            ramp.start = now;
+        }
+        let s = ((now - ramp.start) / ramp.duration).clamp(0.0, 1.0);
+        let gains = Gains::lerp(&ramp.from, &ramp.to, s);
+        self.controller.hierarchy_mut().set_gains(&gains);
+        if s >= 1.0 {
+            self.gain_ramp = None;
+        }
+    }
+
+    /// Holds the current desired values at once (velocity and acceleration zero).
+    pub fn hold(&mut self) {
+        self.tracking = None;
+        self.desired.dx = SVector::zeros();
+        self.desired.ddx = SVector::zeros();
+    }
+
+    /// Whether a trajectory is being followed, and its time [s].
     pub fn trajectory_time(&self) -> Option<f64> {
-        self.trajectory
-            .as_ref()
-            .map(|(_, start)| if start.is_nan() { 0.0 } else { self.last_time - start })
+        self.tracking.as_ref().map(|t| if t.time.is_nan() { 0.0 } else { t.time })
+    }
+
+    /// The desired values of this cycle from the plan: its time advances by `rate · dt`;
+    /// while stopping, `ẋ_des = rate · ẋ_plan`, `ẍ_des = rate² ẍ_plan + ṙate · ẋ_plan`.
+    fn follow(&mut self, plan: Option<&Plan<N>>, dt: f64) {
+        let (Some(t), Some(plan)) = (&mut self.tracking, plan) else {
+            if self.tracking.take().is_some() {
+                self.hold();
+            }
+            return;
+        };
+        let mut d_rate = 0.0;
+        if t.time.is_nan() {
+            t.time = 0.0;
+        } else {
+            if let Some(stop) = t.stop_time {
+                d_rate = -1.0 / stop;
+                t.rate = (t.rate + d_rate * dt).max(0.0);
+            }
+            t.time += t.rate * dt;
+        }
+        let mut d = plan.at(t.time);
+        let rate = t.rate;
+        d.ddx = d.ddx * (rate * rate) + d.dx * if rate > 0.0 { d_rate } else { 0.0 };
+        d.dx *= rate;
+        self.desired = d;
+        if rate == 0.0 {
+            self.hold();
+        }
     }
 
     /// The robot's time: measurement periods since the first one, gaps included [s].
@@ -371,6 +462,9 @@ impl Session {
     fn enter(&mut self, state: State, now: f64) {
         self.state = state;
         self.since = now;
+        if !matches!(state, State::Engaging | State::Running | State::Stopping) {
+            self.tracking = None; // a trajectory ends with the commanding
+        }
     }
 
     fn fail(&mut self, fault: Fault, now: f64) {
@@ -407,7 +501,11 @@ impl Session {
     ///
     /// # Real-time
     /// No allocation, no locks, no system calls.
-    pub fn on_measurement(&mut self, msr: &MsrDatagram) -> Option<CmdDatagram> {
+    pub fn on_measurement(
+        &mut self,
+        msr: &MsrDatagram,
+        plan: Option<&Plan<N>>,
+    ) -> Option<CmdDatagram> {
         let seq = msr.header.send_seq_count;
         let gap = match self.tracker.observe(seq) {
             // Far behind: the controller restarted its counter (friClose/friOpen, a reboot),
@@ -529,15 +627,8 @@ impl Session {
             let tau = match self.state {
                 State::Braking => -dq * self.config.brake_damping,
                 _ => {
-                    self.desired = match &mut self.trajectory {
-                        Some((trajectory, start)) => {
-                            if start.is_nan() {
-                                *start = now;
-                            }
-                            trajectory.at(now - *start)
-                        }
-                        None => self.desired,
-                    };
+                    self.follow(plan, dt);
+                    self.apply_gain_ramp(now);
                     let tau_ext = Joints::from_fn(|k, _| f64::from(msr.data.est_ext_jnt_trq[k]));
                     let out = *self.controller.step(&q, &dq, &self.desired, Some(&tau_ext));
                     let blend = match self.state {

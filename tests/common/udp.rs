@@ -83,3 +83,14 @@ pub fn run_for(d: &mut Daemon, cycles: u64, records: &mut Vec<CycleRecord>) -> S
     let from = d.status().counters.cycles;
     d.wait_for("cycles", LONG, |r| records.push(r), |s| s.counters.cycles >= from + cycles).unwrap()
 }
+
+/// Experiment #1's motion (`config/trajectory-exp1.json`, 12 s) validated by `d`.
+pub fn exp1_plan(d: &Daemon) -> lwrd::trajectory::Plan<7> {
+    d.plan_file(&repo_path("config/trajectory-exp1.json")).expect("exp1 validates").0
+}
+
+/// Starts experiment #1's motion on the running daemon.
+pub fn start_exp1(d: &mut Daemon) {
+    let plan = exp1_plan(d);
+    d.start(&plan, None).expect("exp1 starts");
+}

@@ -1,0 +1,129 @@
+//! `lwrd ctl`: the control socket from the command line — readable output by default,
+//! `--json` for scripts, and `watch`, a live view.
+
+use super::client::{Client, ClientError};
+use serde_json::{Value, json};
+use std::io::Write;
+use std::path::Path;
+use std::time::Duration;
+
+/// One line of status: state, FRI state and quality, cycle, latency p99, error per level,
+/// trajectory progress.
+pub fn status_line(s: &Value) -> String {
+    let errors: Vec<String> = s["levels"]
+        .as_array()
+        .map(|levels| {
+            levels.iter().map(|l| format!("{:.2e}", l["error"].as_f64().unwrap_or(0.0))).collect()
+        })
+        .unwrap_or_default();
+    let trajectory = match &s["trajectory"] {
+        Value::Null => String::new(),
+        t => format!(
+            "  trajectory {} {:.1}/{:.1} s",
+            t["id"],
+            t["time"].as_f64().unwrap_or(0.0),
+            t["duration"].as_f64().unwrap_or(0.0)
+        ),
+    };
+    format!(
+        "{:<10} {}/{}  cycle {:>7}  latency p99 {:>4.0} µs  missed {}  errors [{}]{}{}",
+        s["state"].as_str().unwrap_or("?"),
+        s["fri"]["state"].as_str().unwrap_or("?"),
+        s["fri"]["quality"].as_str().unwrap_or("?"),
+        s["counters"]["cycles"],
+        s["timing"]["latency"]["p99_us"].as_f64().unwrap_or(0.0),
+        s["timing"]["missed"],
+        errors.join(", "),
+        trajectory,
+        s["fault"]["message"].as_str().map(|f| format!("  FAULT: {f}")).unwrap_or_default(),
+    )
+}
+
+/// A multi-line readable status.
+pub fn status_text(s: &Value) -> String {
+    let mut out = status_line(s);
+    let t = &s["timing"];
+    out.push_str(&format!(
+        "\nlatency µs: p50 {} p99 {} p99.9 {} max {}; compute p50 {} µs",
+        t["latency"]["p50_us"],
+        t["latency"]["p99_us"],
+        t["latency"]["p999_us"],
+        t["latency"]["max_us"],
+        t["compute"]["p50_us"]
+    ));
+    out.push_str(&format!("\ncounters: {}", s["counters"]));
+    out.push_str(&format!("\nerrors: {}", s["errors"]));
+    out.push_str(&format!("\nmodel check (robot − ours): {}", s["model_check"]));
+    if let Some(levels) = s["levels"].as_array() {
+        for l in levels {
+            out.push_str(&format!(
+                "\nlevel {}: error {:.3e}, energy {:.3e} J",
+                l["level"],
+                l["error"].as_f64().unwrap_or(0.0),
+                l["energy"].as_f64().unwrap_or(0.0)
+            ));
+        }
+    }
+    out
+}
+
+/// Reads a trajectory file into `upload`'s parameters: `.csv` as CSV, anything else JSON.
+///
+/// # Errors
+/// A message naming the file.
+pub fn upload_params(path: &Path) -> Result<Value, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    if path.extension().is_some_and(|e| e == "csv") {
+        return Ok(json!({"csv": text}));
+    }
+    let doc: Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: not JSON: {e}", path.display()))?;
+    Ok(json!({"trajectory": doc}))
+}
+
+/// `lwrd ctl watch`: the status line, refreshed `rate_hz` times a second, until the
+/// connection ends.
+///
+/// # Errors
+/// The client's error when the connection breaks.
+pub fn watch(client: &mut Client, rate_hz: f64) -> Result<(), ClientError> {
+    client.call("subscribe", Some(json!({"stream": "status", "rate_hz": rate_hz})))?;
+    let mut out = std::io::stdout();
+    loop {
+        let m = client.next_message()?;
+        if m["event"] == "status" {
+            print!("\r\x1b[2K{}", status_line(&m["data"]));
+            out.flush().ok();
+        }
+    }
+}
+
+/// Polls `status` every `period` until `done` holds (or `timeout` passes); shows each on
+/// one refreshed line if `show`.
+///
+/// # Errors
+/// The client's error, or a message on timeout with the last status.
+pub fn wait_until(
+    client: &mut Client,
+    what: &str,
+    timeout: Duration,
+    show: bool,
+    mut done: impl FnMut(&Value) -> bool,
+) -> Result<Value, String> {
+    let start = std::time::Instant::now();
+    let mut out = std::io::stdout();
+    loop {
+        let s = client.call("status", None).map_err(|e| e.to_string())?;
+        if show {
+            print!("\r\x1b[2K{}", status_line(&s));
+            out.flush().ok();
+        }
+        if done(&s) {
+            return Ok(s);
+        }
+        if start.elapsed() > timeout {
+            return Err(format!("timed out waiting for {what}: {}", status_line(&s)));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}

@@ -1,0 +1,392 @@
+//! The hub: the one thread that owns the [`Daemon`] handle. Every millisecond it drains the
+//! cycle records (to the subscribers' broadcast, where a lagging subscriber loses records
+//! and nobody waits), publishes the status, feeds the systemd watchdog on the loop's
+//! iterations, logs session changes once, and answers the socket's requests — each
+//! validated here, off the RT thread, and handed to it through the lock-free rings.
+
+use super::protocol::{ErrorCode, Gain, Method, RpcError, SetGainsParams, UploadParams};
+use crate::daemon::{CycleRecord, Daemon, DaemonError, LoopCommand, N, Request, State, Status};
+use crate::rt::Watchdog;
+use crate::trajectory::{Plan, Summary, TrajectoryError, Upload};
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use tokio::sync::{broadcast, mpsc, oneshot, watch};
+
+/// A request for the hub and where its answer goes.
+#[derive(Debug)]
+pub struct Call {
+    /// What is asked.
+    pub method: Method,
+    /// The answer.
+    pub reply: oneshot::Sender<Result<Value, RpcError>>,
+}
+
+/// How to reach a running hub.
+#[derive(Debug, Clone)]
+pub struct HubHandle {
+    /// Requests in.
+    pub calls: mpsc::Sender<Call>,
+    /// The latest status (JSON, as `status` answers it).
+    pub status: watch::Receiver<Arc<Value>>,
+    /// Every cycle record.
+    pub records: broadcast::Sender<CycleRecord>,
+}
+
+impl HubHandle {
+    /// Asks the hub; waits for the answer.
+    ///
+    /// # Errors
+    /// The hub's [`RpcError`], or `busy` if the hub is gone.
+    pub async fn call(&self, method: Method) -> Result<Value, RpcError> {
+        let (reply, answer) = oneshot::channel();
+        let gone = || RpcError::new(ErrorCode::Busy, "the daemon is shutting down");
+        self.calls.send(Call { method, reply }).await.map_err(|_| gone())?;
+        answer.await.map_err(|_| gone())?
+    }
+}
+
+/// Settings of the hub (from `[socket]`).
+#[derive(Debug, Clone, Copy)]
+pub struct HubConfig {
+    /// Trajectories kept (the oldest is forgotten beyond).
+    pub max_uploads: usize,
+    /// Time to decelerate a trajectory to a hold on `stop` [s].
+    pub stop_time: f64,
+    /// Ramp time of new gains [s].
+    pub gain_ramp: f64,
+}
+
+/// The running hub.
+#[derive(Debug)]
+pub struct Hub {
+    handle: HubHandle,
+    stop: Arc<AtomicBool>,
+    thread: JoinHandle<Result<Status, DaemonError>>,
+}
+
+/// An uploaded trajectory.
+#[derive(Debug)]
+struct Uploaded {
+    plan: Plan<N>,
+    summary: Summary,
+}
+
+struct State_ {
+    daemon: Daemon,
+    config: HubConfig,
+    uploads: BTreeMap<u64, Uploaded>,
+    next_id: u64,
+    /// The trajectory started last, and its duration [s].
+    active: Option<(u64, f64)>,
+    last_state: State,
+    last_fault: bool,
+}
+
+impl Hub {
+    /// Starts the hub thread around `daemon`.
+    pub fn spawn(daemon: Daemon, config: HubConfig, mut watchdog: Option<Watchdog>) -> Self {
+        let (calls_tx, mut calls) = mpsc::channel::<Call>(64);
+        let (status_tx, status_rx) = watch::channel(Arc::new(Value::Null));
+        let (records, _) = broadcast::channel(4096);
+        let handle = HubHandle { calls: calls_tx, status: status_rx, records: records.clone() };
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("lwrd-hub".into())
+            .spawn(move || {
+                let mut hub = State_ {
+                    daemon,
+                    config,
+                    uploads: BTreeMap::new(),
+                    next_id: 1,
+                    active: None,
+                    last_state: State::Waiting,
+                    last_fault: false,
+                };
+                let mut last_publish = Instant::now();
+                while !flag.load(Ordering::Relaxed) {
+                    hub.daemon.drain_records(|r| {
+                        let _ = records.send(r);
+                    });
+                    let status = hub.daemon.status();
+                    hub.log_changes(&status);
+                    if let Some(w) = &mut watchdog
+                        && let Err(e) = w.tick(status.iterations, Instant::now())
+                    {
+                        tracing::warn!("systemd watchdog: {e}");
+                    }
+                    while let Ok(call) = calls.try_recv() {
+                        let answer = hub.answer(call.method);
+                        let _ = call.reply.send(answer);
+                    }
+                    if last_publish.elapsed() >= Duration::from_millis(10) {
+                        last_publish = Instant::now();
+                        let _ = status_tx.send(Arc::new(hub.status_json(&status)));
+                    }
+                    if !status.running {
+                        tracing::error!("the real-time loop stopped");
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                hub.daemon.shutdown().map(|(_, last)| last)
+            })
+            .expect("spawning the hub thread");
+        Self { handle, stop, thread }
+    }
+
+    /// The handle for the socket server (and in-process clients).
+    pub fn handle(&self) -> HubHandle {
+        self.handle.clone()
+    }
+
+    /// Whether the hub has stopped (the loop ended).
+    pub fn is_finished(&self) -> bool {
+        self.thread.is_finished()
+    }
+
+    /// Stops: the daemon blends out, asks for `friStop` and leaves; its last status.
+    ///
+    /// # Errors
+    /// [`DaemonError::Panicked`] if the RT or the hub thread panicked.
+    pub fn shutdown(self) -> Result<Status, DaemonError> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.join().map_err(|_| DaemonError::Panicked)?
+    }
+}
+
+fn wrong_state(what: &str, state: State) -> RpcError {
+    RpcError::new(ErrorCode::WrongState, format!("{what} in state {state:?}"))
+}
+
+fn busy(e: DaemonError) -> RpcError {
+    RpcError::new(ErrorCode::Busy, e.to_string())
+}
+
+fn trajectory_error(e: &TrajectoryError, prefix: &str) -> RpcError {
+    RpcError {
+        code: ErrorCode::InvalidTrajectory,
+        message: e.to_string(),
+        field: Some(match e.field() {
+            Some(f) => format!("{prefix}.{f}"),
+            None => prefix.to_owned(),
+        }),
+    }
+}
+
+impl State_ {
+    fn log_changes(&mut self, status: &Status) {
+        if status.state != self.last_state {
+            match status.fault {
+                Some(fault) if !self.last_fault => tracing::error!(
+                    from = ?self.last_state, to = ?status.state, cycle = status.counters.cycles,
+                    "session fault: {fault}"
+                ),
+                _ => tracing::info!(
+                    from = ?self.last_state, to = ?status.state, cycle = status.counters.cycles,
+                    "session state"
+                ),
+            }
+            self.last_state = status.state;
+        }
+        self.last_fault = status.fault.is_some();
+    }
+
+    fn answer(&mut self, method: Method) -> Result<Value, RpcError> {
+        let status = self.daemon.status();
+        let state = status.state;
+        match method {
+            Method::Status => Ok(self.status_json(&status)),
+            Method::Engage => {
+                if state != State::Monitoring {
+                    return Err(wrong_state("engage needs Monitoring; it is", state));
+                }
+                self.daemon.request(Request::Start).map_err(busy)?;
+                Ok(json!({"state": state, "requested": "engage"}))
+            }
+            Method::Disengage => {
+                if !matches!(state, State::Starting | State::Engaging | State::Running) {
+                    return Err(wrong_state("nothing to disengage", state));
+                }
+                self.daemon.request(Request::Stop).map_err(busy)?;
+                Ok(json!({"state": state, "requested": "disengage"}))
+            }
+            Method::Recover => {
+                if state != State::Faulted {
+                    return Err(wrong_state("recover needs Faulted; it is", state));
+                }
+                self.daemon.request(Request::Recover).map_err(busy)?;
+                Ok(json!({"state": state, "requested": "recover"}))
+            }
+            Method::Upload(params) => self.upload(params),
+            Method::Start(params) => {
+                if state != State::Running {
+                    return Err(wrong_state("start needs Running (engage first); it is", state));
+                }
+                let Some(uploaded) = self.uploads.get(&params.id) else {
+                    return Err(RpcError::at(
+                        ErrorCode::UnknownTrajectory,
+                        "params.id",
+                        format!(
+                            "no trajectory {} (uploaded: {:?})",
+                            params.id,
+                            self.uploads.keys().collect::<Vec<_>>()
+                        ),
+                    ));
+                };
+                if let Some(b) = params.blend
+                    && !(b.is_finite() && b > 0.0)
+                {
+                    return Err(RpcError::at(
+                        ErrorCode::InvalidParams,
+                        "params.blend",
+                        format!("blend {b} s: give a positive number of seconds"),
+                    ));
+                }
+                let duration = uploaded.plan.duration() + params.blend.unwrap_or(0.0);
+                match self.daemon.start(&uploaded.plan, params.blend) {
+                    Ok(()) => {}
+                    Err(DaemonError::Trajectory(e)) => {
+                        return Err(trajectory_error(&e, "params.trajectory"));
+                    }
+                    Err(e) => return Err(busy(e)),
+                }
+                self.active = Some((params.id, duration));
+                Ok(json!({"id": params.id, "duration": duration}))
+            }
+            Method::Stop => {
+                if status.trajectory_time.is_none() {
+                    return Err(wrong_state("no trajectory to stop", state));
+                }
+                let seconds = self.config.stop_time;
+                self.daemon.command(LoopCommand::StopTrajectory(seconds)).map_err(busy)?;
+                Ok(json!({"stopping_within": seconds}))
+            }
+            Method::Hold => {
+                if !matches!(state, State::Engaging | State::Running) {
+                    return Err(wrong_state("hold needs Engaging or Running; it is", state));
+                }
+                self.daemon.command(LoopCommand::Hold).map_err(busy)?;
+                self.active = None;
+                Ok(json!({"held": true}))
+            }
+            Method::SetGains(params) => self.set_gains(&params),
+            Method::Subscribe(_) => Err(RpcError::new(
+                ErrorCode::InvalidRequest,
+                "subscriptions are served by the connection, not the hub",
+            )),
+        }
+    }
+
+    fn upload(&mut self, params: UploadParams) -> Result<Value, RpcError> {
+        let limits = self.daemon.trajectory_limits();
+        let upload = match (params.trajectory, params.csv) {
+            (Some(doc), None) => Upload::from_json(&doc.to_string(), limits)
+                .map_err(|e| trajectory_error(&e, "params.trajectory"))?,
+            (None, Some(csv)) => {
+                Upload::from_csv(&csv, N, limits).map_err(|e| trajectory_error(&e, "params.csv"))?
+            }
+            _ => {
+                return Err(RpcError::at(
+                    ErrorCode::InvalidParams,
+                    "params",
+                    "give exactly one of \"trajectory\" (JSON) and \"csv\"",
+                ));
+            }
+        };
+        let (plan, summary) =
+            self.daemon.plan(&upload).map_err(|e| trajectory_error(&e, "params.trajectory"))?;
+        let id = self.next_id;
+        self.next_id += 1;
+        while self.uploads.len() >= self.config.max_uploads {
+            self.uploads.pop_first();
+        }
+        let result = json!({"id": id, "summary": summary});
+        self.uploads.insert(id, Uploaded { plan, summary });
+        Ok(result)
+    }
+
+    fn set_gains(&mut self, params: &SetGainsParams) -> Result<Value, RpcError> {
+        let ramp = params.ramp.unwrap_or(self.config.gain_ramp);
+        if !(ramp.is_finite() && ramp > 0.0) {
+            return Err(RpcError::at(
+                ErrorCode::InvalidGains,
+                "params.ramp",
+                format!("ramp {ramp} s: give a positive number of seconds"),
+            ));
+        }
+        let mut gains = self.daemon.gains();
+        for (k, level) in params.levels.iter().enumerate() {
+            let values = |g: &Gain| match g {
+                Gain::Scalar(v) => vec![*v],
+                Gain::PerAxis(v) => v.clone(),
+            };
+            let stiffness = level.stiffness.as_ref().map(values);
+            let ratio = level.damping_ratio.as_ref().map(values);
+            gains = self
+                .daemon
+                .hierarchy()
+                .with_level_gains(gains, level.level, stiffness.as_deref(), ratio.as_deref())
+                .map_err(|e| {
+                    let key = match &e {
+                        crate::control::ControlError::Config { key, .. } => key.clone(),
+                        _ => String::new(),
+                    };
+                    RpcError::at(
+                        ErrorCode::InvalidGains,
+                        format!("params.levels[{k}].{key}"),
+                        e.to_string(),
+                    )
+                })?;
+        }
+        self.daemon.set_gains(gains, ramp).map_err(busy)?;
+        Ok(json!({"ramp": ramp, "gains": gains.summary(self.daemon.hierarchy())}))
+    }
+
+    fn status_json(&self, s: &Status) -> Value {
+        let levels: Vec<Value> = (0..s.levels)
+            .map(
+                |i| json!({"level": i + 1, "error": s.level_error[i], "energy": s.level_energy[i]}),
+            )
+            .collect();
+        let trajectory = match (s.trajectory_time, self.active) {
+            (Some(t), Some((id, duration))) => json!({
+                "id": id, "time": t, "duration": duration,
+                "progress": if duration > 0.0 { (t / duration).min(1.0) } else { 1.0 },
+                "summary": self.uploads.get(&id).map(|u| &u.summary),
+            }),
+            (Some(t), None) => json!({"time": t}),
+            _ => Value::Null,
+        };
+        json!({
+            "state": s.state,
+            "fault": s.fault.map(|f| json!({"message": f.to_string(), "detail": format!("{f:?}")})),
+            "fri": {
+                "state": format!("{:?}", s.fri_state),
+                "quality": format!("{:?}", s.quality),
+                "seq": s.seq,
+            },
+            "counters": s.counters,
+            "errors": {
+                "decode": s.decode_errors, "receive": s.receive_errors, "send": s.send_errors,
+                "records_dropped": s.records_dropped,
+            },
+            "timing": s.timing.summary(),
+            "levels": levels,
+            "q": &s.q[..],
+            "tau_sent": &s.tau_sent[..],
+            "model_check": {
+                "mass_matrix": s.model_check.mass_matrix,
+                "gravity": s.model_check.gravity,
+                "cycle": s.model_check.cycle,
+            },
+            "trajectory": trajectory,
+            "time": s.time,
+            "iterations": s.iterations,
+        })
+    }
+}

@@ -1,0 +1,148 @@
+//! The control socket: how users drive the daemon — upload a trajectory, start it, watch
+//! it, stop it, change gains, recover from a fault.
+//!
+//! A Unix domain socket (mode 0660, group from the configuration, peers checked by
+//! `SO_PEERCRED`) speaking JSON lines, version 1 ([`protocol`]): one request per line, one
+//! response per request carrying the request's id, errors with a code, a message and the
+//! field at fault; subscriptions stream status snapshots or cycle records. The server
+//! ([`Server`], tokio) hands requests to the [`Hub`], the one thread that owns the daemon's
+//! handle and talks to the RT thread through its lock-free rings. [`Client`] is the
+//! blocking client `lwrd ctl` and `lwrd demo` use.
+//!
+//! Where the socket is: `socket.path` if configured; else `$RUNTIME_DIRECTORY/lwrd.sock`
+//! (systemd's `RuntimeDirectory=`); else `$XDG_RUNTIME_DIR/lwrd.sock`; else
+//! `/tmp/lwrd-<uid>/lwrd.sock`.
+
+mod client;
+pub mod ctl;
+mod hub;
+pub mod protocol;
+mod server;
+mod service;
+
+pub use client::{Client, ClientError};
+pub use hub::{Call, Hub, HubConfig, HubHandle};
+pub use server::{Server, ServerError, allowed};
+pub use service::Service;
+
+use crate::daemon::CycleRecord;
+use serde::Deserialize;
+use std::path::PathBuf;
+
+/// The `[socket]` section.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SocketConfig {
+    /// The socket's path (default: see the module docs).
+    pub path: Option<PathBuf>,
+    /// The socket file's group (name or number); mode 0660 lets its members in.
+    pub group: Option<String>,
+    /// Users allowed besides root and the daemon's own user (`SO_PEERCRED` uid).
+    pub allowed_uids: Vec<u32>,
+    /// Primary groups allowed (`SO_PEERCRED` gid).
+    pub allowed_gids: Vec<u32>,
+    /// Longest request line [bytes] (a trajectory upload is one line).
+    pub max_line_bytes: usize,
+    /// Clients at once.
+    pub max_clients: usize,
+    /// Lines queued for one client before its stream messages are dropped.
+    pub client_queue: usize,
+    /// Trajectories kept; the oldest is forgotten beyond.
+    pub max_uploads: usize,
+    /// `stop`: time to decelerate the trajectory to a hold [s].
+    pub stop_time: f64,
+    /// `set_gains`: default ramp time [s].
+    pub gain_ramp: f64,
+}
+
+impl Default for SocketConfig {
+    fn default() -> Self {
+        Self {
+            path: None,
+            group: None,
+            allowed_uids: Vec::new(),
+            allowed_gids: Vec::new(),
+            max_line_bytes: 8 << 20,
+            max_clients: 32,
+            client_queue: 256,
+            max_uploads: 32,
+            stop_time: 1.0,
+            gain_ramp: 1.0,
+        }
+    }
+}
+
+impl SocketConfig {
+    /// The socket's path: as configured, or the default of the module docs.
+    pub fn path(&self) -> PathBuf {
+        if let Some(p) = &self.path {
+            return p.clone();
+        }
+        for var in ["RUNTIME_DIRECTORY", "XDG_RUNTIME_DIR"] {
+            if let Some(dir) = std::env::var_os(var).filter(|d| !d.is_empty()) {
+                // systemd may list several directories separated by ':'; take the first.
+                let dir = PathBuf::from(dir.to_string_lossy().split(':').next().unwrap_or(""));
+                return dir.join("lwrd.sock");
+            }
+        }
+        // SAFETY: geteuid(2) cannot fail and touches no memory.
+        let uid = unsafe { libc::geteuid() };
+        PathBuf::from(format!("/tmp/lwrd-{uid}/lwrd.sock"))
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// A message naming the key and the value.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("socket.{key} = {v}: give a positive number of seconds"))
+            }
+        };
+        positive("stop_time", self.stop_time)?;
+        positive("gain_ramp", self.gain_ramp)?;
+        for (key, v, min) in [
+            ("max_line_bytes", self.max_line_bytes, 1024),
+            ("max_clients", self.max_clients, 1),
+            ("client_queue", self.client_queue, 1),
+            ("max_uploads", self.max_uploads, 1),
+        ] {
+            if v < min {
+                return Err(format!("socket.{key} = {v}: at least {min}"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The hub's part.
+    pub fn hub(&self) -> HubConfig {
+        HubConfig {
+            max_uploads: self.max_uploads,
+            stop_time: self.stop_time,
+            gain_ramp: self.gain_ramp,
+        }
+    }
+}
+
+/// A cycle record as a stream message.
+pub fn record_json(r: &CycleRecord) -> serde_json::Value {
+    serde_json::json!({
+        "time": r.time,
+        "seq": r.seq,
+        "state": r.state,
+        "q": &r.q[..],
+        "dq": &r.dq[..],
+        "tau_sent": &r.tau_sent[..],
+        "tau_measured": &r.tau_measured[..],
+        "tau_external": &r.tau_external[..],
+        "x": &r.x[..],
+        "x_des": &r.x_des[..],
+        "error": &r.error[..],
+        "energy": &r.energy[..usize::from(r.levels)],
+        "latency_us": r.latency_us,
+        "compute_us": r.compute_us,
+    })
+}

@@ -1,0 +1,286 @@
+//! The control socket's wire format: JSON lines, version 1.
+//!
+//! A request is one line `{"v": 1, "id": <number or string>, "method": "...",
+//! "params": {...}}`; its response is one line `{"v": 1, "id": <the same>, "ok": true,
+//! "result": {...}}` or `{"v": 1, "id": <the same>, "ok": false, "error": {"code": "...",
+//! "message": "...", "field": "..."}}`. A subscription answers once like any request, then
+//! streams `{"v": 1, "id": <the subscription's>, "event": "status" | "record" | "lagged",
+//! "data": {...}}` lines until the client disconnects. The methods and their parameters
+//! are [`Method`]'s variants.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+/// The protocol version this daemon speaks.
+pub const VERSION: u32 = 1;
+
+/// Error codes: stable strings clients can branch on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
+    /// The line is not JSON, not an object, or lacks `v`, `id` or `method`.
+    InvalidRequest,
+    /// The line is longer than the configured limit.
+    LineTooLong,
+    /// `v` is not a version this daemon speaks.
+    UnsupportedVersion,
+    /// `method` is unknown.
+    UnknownMethod,
+    /// `params` do not fit the method.
+    InvalidParams,
+    /// The trajectory did not validate (the message and field say where).
+    InvalidTrajectory,
+    /// No uploaded trajectory has that id.
+    UnknownTrajectory,
+    /// The request does not fit the session's state (e.g. `start` while not engaged).
+    WrongState,
+    /// The gains did not validate.
+    InvalidGains,
+    /// The real-time side did not take the request (a ring full, the loop gone).
+    Busy,
+    /// The peer's credentials are not allowed.
+    PermissionDenied,
+}
+
+/// A structured error: what went wrong, a readable message, and the field at fault.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[error("{code:?}: {message}{}", field.as_ref().map(|f| format!(" (at {f})")).unwrap_or_default())]
+pub struct RpcError {
+    /// The code.
+    pub code: ErrorCode,
+    /// What was wrong, with the values.
+    pub message: String,
+    /// The field at fault, as a path (`params.trajectory.levels[2].waypoints[4].t`).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub field: Option<String>,
+}
+
+impl RpcError {
+    /// An error with no field.
+    pub fn new(code: ErrorCode, message: impl Into<String>) -> Self {
+        Self { code, message: message.into(), field: None }
+    }
+
+    /// An error naming `field`.
+    pub fn at(code: ErrorCode, field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { code, message: message.into(), field: Some(field.into()) }
+    }
+}
+
+/// What a subscription streams.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stream {
+    /// Status snapshots.
+    Status,
+    /// Cycle records.
+    Records,
+}
+
+/// A request's method and parameters.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(tag = "method", content = "params", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Method {
+    /// The status: session and FRI state, quality and statistics, timing, error and energy
+    /// per level, the active trajectory and its progress, the fault.
+    Status,
+    /// Engage: `friStart`, the torque blended in, hold the current pose.
+    Engage,
+    /// Disengage: blend out, `friStop`, back to monitor mode.
+    Disengage,
+    /// Validate a trajectory and keep it; the result has its id and summary.
+    Upload(UploadParams),
+    /// Start an uploaded trajectory at the next cycle.
+    Start(StartParams),
+    /// Decelerate the active trajectory to a hold.
+    Stop,
+    /// Hold the current desired pose at once (the trajectory is dropped).
+    Hold,
+    /// New stiffness and damping ratio per level, ramped in on the RT thread.
+    SetGains(SetGainsParams),
+    /// Leave `Faulted`.
+    Recover,
+    /// Stream status snapshots or cycle records at `rate_hz`.
+    Subscribe(SubscribeParams),
+}
+
+/// `upload`'s parameters: the trajectory as JSON (an object) or CSV text.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct UploadParams {
+    /// The JSON trajectory document.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<Value>,
+    /// Or a joint-space CSV (`t,q1..q7[,qd1..qd7[,qdd1..qdd7]]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub csv: Option<String>,
+}
+
+/// `start`'s parameters.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartParams {
+    /// The id `upload` returned.
+    pub id: u64,
+    /// Blend from the current pose to the trajectory's start over this many seconds
+    /// (otherwise the start must be within the start tolerance of the current pose).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blend: Option<f64>,
+}
+
+/// One level's new gains.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LevelGains {
+    /// The level, 1-based.
+    pub level: usize,
+    /// Stiffness: one value for every axis or one per axis [N/m, N·m/rad].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stiffness: Option<Gain>,
+    /// Damping ratio (levels designed by damping ratio only): one value or one per axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping_ratio: Option<Gain>,
+}
+
+/// One value for every axis of a level, or one per axis.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum Gain {
+    /// The same for every axis.
+    Scalar(f64),
+    /// One per axis.
+    PerAxis(Vec<f64>),
+}
+
+/// `set_gains`'s parameters.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SetGainsParams {
+    /// The levels to change (others keep theirs).
+    pub levels: Vec<LevelGains>,
+    /// Ramp time [s] (default from the configuration).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ramp: Option<f64>,
+}
+
+/// `subscribe`'s parameters.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubscribeParams {
+    /// What to stream.
+    pub stream: Stream,
+    /// Messages per second, 0 < rate ≤ 1000 (records) or ≤ 100 (status).
+    pub rate_hz: f64,
+}
+
+/// A parsed request.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Request {
+    /// The client's id, echoed in the response.
+    pub id: Value,
+    /// What it asks.
+    pub method: Method,
+}
+
+/// Parses one request line.
+///
+/// # Errors
+/// An [`RpcError`] and the id if one could be read (else `null`): not JSON or not an object
+/// (`invalid_request`), no or a wrong `v` (`unsupported_version`), no `id` or `method`
+/// (`invalid_request`), an unknown method (`unknown_method`), parameters that do not fit
+/// (`invalid_params`, the field named).
+pub fn parse_request(line: &str) -> Result<Request, (Value, RpcError)> {
+    let value: Value = serde_json::from_str(line).map_err(|e| {
+        (Value::Null, RpcError::new(ErrorCode::InvalidRequest, format!("not JSON: {e}")))
+    })?;
+    let Value::Object(mut object) = value else {
+        return Err((
+            Value::Null,
+            RpcError::new(ErrorCode::InvalidRequest, "a request is a JSON object"),
+        ));
+    };
+    let id = object.remove("id").unwrap_or(Value::Null);
+    let fail = |e: RpcError| (id.clone(), e);
+    if !(id.is_number() || id.is_string()) {
+        return Err(fail(RpcError::at(
+            ErrorCode::InvalidRequest,
+            "id",
+            "every request needs an \"id\" (a number or a string)",
+        )));
+    }
+    match object.remove("v") {
+        Some(v) if v == VERSION => {}
+        Some(v) => {
+            return Err(fail(RpcError::at(
+                ErrorCode::UnsupportedVersion,
+                "v",
+                format!("version {v} is not spoken here (only {VERSION})"),
+            )));
+        }
+        None => {
+            return Err(fail(RpcError::at(
+                ErrorCode::UnsupportedVersion,
+                "v",
+                format!("every request needs \"v\": {VERSION}"),
+            )));
+        }
+    }
+    let Some(Value::String(method)) = object.get("method").cloned() else {
+        return Err(fail(RpcError::at(
+            ErrorCode::InvalidRequest,
+            "method",
+            "every request needs a \"method\" (a string)",
+        )));
+    };
+    if let Some(other) = object.keys().find(|k| *k != "method" && *k != "params") {
+        return Err(fail(RpcError::at(
+            ErrorCode::InvalidRequest,
+            other.clone(),
+            format!("unknown field \"{other}\" (allowed: v, id, method, params)"),
+        )));
+    }
+    const METHODS: [&str; 10] = [
+        "status",
+        "engage",
+        "disengage",
+        "upload",
+        "start",
+        "stop",
+        "hold",
+        "set_gains",
+        "recover",
+        "subscribe",
+    ];
+    if !METHODS.contains(&method.as_str()) {
+        return Err(fail(RpcError::at(
+            ErrorCode::UnknownMethod,
+            "method",
+            format!("unknown method \"{method}\" (known: {})", METHODS.join(", ")),
+        )));
+    }
+    // Methods without parameters take none (or an empty object).
+    if matches!(object.get("params"), Some(Value::Object(p)) if p.is_empty())
+        && ["status", "engage", "disengage", "stop", "hold", "recover"].contains(&method.as_str())
+    {
+        object.remove("params");
+    }
+    let method: Method = serde_json::from_value(Value::Object(object)).map_err(|e| {
+        fail(RpcError::at(ErrorCode::InvalidParams, "params", format!("{method}: {e}")))
+    })?;
+    Ok(Request { id, method })
+}
+
+/// A successful response line (without the newline).
+pub fn ok_line(id: &Value, result: &impl Serialize) -> String {
+    serde_json::json!({"v": VERSION, "id": id, "ok": true, "result": result}).to_string()
+}
+
+/// An error response line (without the newline).
+pub fn error_line(id: &Value, error: &RpcError) -> String {
+    serde_json::json!({"v": VERSION, "id": id, "ok": false, "error": error}).to_string()
+}
+
+/// A stream message line (without the newline).
+pub fn event_line(id: &Value, event: &str, data: &impl Serialize) -> String {
+    serde_json::json!({"v": VERSION, "id": id, "event": event, "data": data}).to_string()
+}
