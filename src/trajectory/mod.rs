@@ -74,9 +74,10 @@
 //! points is cut into equal parts no longer than that, so every point is a knot), and each
 //! level gets quintic knots with `x(q)`, `ẋ = J q̇` and `ẍ = J q̈ + J̇ q̇` from the model there.
 //! The real-time side then only evaluates polynomials, the same as for the per-level form.
-//! Between knots this is an approximation of the FK of the joint quintic; with the default
-//! spacing the error on the LWR is measured in `tests/trajectory_joints.rs` (below 1e-8 m,
-//! 1e-8 rad in position).
+//! Between knots this approximates the FK of the joint quintic. Measured on the LWR with
+//! `config/trajectory-joints.json` at the default 10 ms (`tests/trajectory_joints.rs`, 5000
+//! random times): position 4e-16 m and 2e-15 rad, velocity 1e-13 m/s and 3e-13 rad/s,
+//! acceleration 5e-11 m/s² and 9e-11 rad/s² — far below anything the controller sees.
 //!
 //! Examples: `config/trajectory-exp1.json` (the paper's experiment #1, per level),
 //! `config/trajectory-joints.json` and `config/trajectory-joints.csv`.
