@@ -401,3 +401,15 @@ fn invalid_limits() {
     assert_eq!(limits.translation, TrajectoryLimits::default().translation);
     assert!(toml::from_str::<TrajectoryLimits>("max_waypoint = 5\n").is_err());
 }
+
+#[test]
+fn too_long() {
+    let late = r#"{"t": 4000, "x": [0.48, -0.30, 0.41]}"#;
+    let e = error(&levels(&translation(&[P0, late]), HOLD, HOLD));
+    assert_error(
+        &e,
+        "too_long",
+        Some("levels[1].waypoints[2].t"),
+        &["4000 s", "3600 s", "max_duration"],
+    );
+}

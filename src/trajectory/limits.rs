@@ -6,6 +6,7 @@
 //! max_bytes = 4194304          # an upload's size [bytes]
 //! max_waypoints = 10000        # waypoints per level (points of the joint-space form)
 //! max_segments = 200000        # segments of the built plan, all levels together
+//! max_duration = 3600.0        # s, the last waypoint's time
 //! sample_period = 0.01         # s, knot spacing of the joint-space form's per-level quintics
 //!
 //! [trajectory.translation]     # a kind's table, when given, gives all three values
@@ -68,6 +69,8 @@ pub struct TrajectoryLimits {
     pub max_segments: usize,
     /// Largest upload [bytes].
     pub max_bytes: usize,
+    /// Latest waypoint time [s].
+    pub max_duration: f64,
     /// Knot spacing of the joint-space form's per-level quintics [s].
     pub sample_period: f64,
 }
@@ -93,6 +96,7 @@ impl Default for TrajectoryLimits {
             max_waypoints: 10_000,
             max_segments: 200_000,
             max_bytes: 4 << 20,
+            max_duration: 3600.0,
             sample_period: 0.01,
         }
     }
@@ -140,6 +144,7 @@ impl TrajectoryLimits {
                 return bad(key, "0".into(), "must be at least 1");
             }
         }
+        positive("max_duration", self.max_duration)?;
         let p = self.sample_period;
         if !(p > 0.0 && p <= 1.0) {
             return bad("sample_period", format!("{p}"), "must be in (0, 1] s");

@@ -113,9 +113,9 @@
 //! [`field`](TrajectoryError::field) at fault (`levels[2].waypoints[4].t`; level, waypoint and
 //! array indices 1-based, as users count) and a message with the values. Checked: the upload's
 //! size (`max_bytes`), `version`, the form, one entry per level, waypoint counts
-//! (`max_waypoints`), finite values, times, vector lengths (the level's dimension; 4 for a
-//! quaternion), unit quaternions (`|‖q‖ − 1| ≤ 1e-6`, then normalised), joint names, joint
-//! values within the URDF limits (at the waypoints, then densely), resting boundaries, the
+//! (`max_waypoints`), finite values, times (up to `max_duration`), vector lengths (the
+//! level's dimension; 4 for a quaternion), unit quaternions (`|‖q‖ − 1| ≤ 1e-6`, then
+//! normalised), joint names, joint values within the URDF limits (at the waypoints, then densely), resting boundaries, the
 //! plan's segment count (`max_segments`), and — evaluating the built plan every 1 ms — joint
 //! positions, and per level the speed and acceleration against `[trajectory]`'s bounds
 //! (translation `|ẋ|`, orientation `|ω|`, planar `|θ̇|`, joints per joint against the URDF
@@ -274,6 +274,16 @@ pub enum TrajectoryError {
         /// The previous waypoint's time [s] (`None` for the first).
         previous: Option<f64>,
     },
+    /// A time later than `max_duration`.
+    #[error("{field} = {t} s: later than {max} s (trajectory.max_duration)")]
+    TooLong {
+        /// E.g. `points[40].t`.
+        field: String,
+        /// The time given [s].
+        t: f64,
+        /// The limit [s].
+        max: f64,
+    },
     /// A quaternion whose norm is not 1 within [`UNIT_TOLERANCE`].
     #[error(
         "{field} = {value:?} has norm {norm}; a unit quaternion [w, x, y, z] is needed \
@@ -417,6 +427,7 @@ impl TrajectoryError {
             TrajectoryError::NotFinite { .. } => "not_finite",
             TrajectoryError::Length { .. } => "wrong_length",
             TrajectoryError::Time { .. } => "invalid_time",
+            TrajectoryError::TooLong { .. } => "too_long",
             TrajectoryError::Quaternion { .. } => "not_unit_quaternion",
             TrajectoryError::JointLimit { .. } => "joint_limit",
             TrajectoryError::MovingBoundary { .. } => "moving_boundary",
@@ -449,6 +460,7 @@ impl TrajectoryError {
             | TrajectoryError::NotFinite { field, .. }
             | TrajectoryError::Length { field, .. }
             | TrajectoryError::Time { field, .. }
+            | TrajectoryError::TooLong { field, .. }
             | TrajectoryError::Quaternion { field, .. }
             | TrajectoryError::JointLimit { field, .. }
             | TrajectoryError::MovingBoundary { field, .. }

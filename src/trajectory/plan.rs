@@ -165,10 +165,13 @@ fn check_values(
     Ok(())
 }
 
-/// Finite, ≥ 0 for the first and strictly later than `previous` otherwise.
-fn check_time(field: &str, t: f64, previous: Option<f64>) -> Result<(), TrajectoryError> {
+/// Finite, ≥ 0 for the first and strictly later than `previous` otherwise, at most `max`.
+fn check_time(field: &str, t: f64, previous: Option<f64>, max: f64) -> Result<(), TrajectoryError> {
     if !t.is_finite() {
         return Err(TrajectoryError::NotFinite { field: field.into(), value: t });
+    }
+    if t > max {
+        return Err(TrajectoryError::TooLong { field: field.into(), t, max });
     }
     let ok = match previous {
         None => t >= 0.0,
@@ -595,7 +598,8 @@ fn level_tracks(
         let last = waypoints.len() - 1;
         for (j, w) in waypoints.iter().enumerate() {
             let wf = format!("{field}[{}]", j + 1);
-            check_waypoint(&wf, w, spec, (j > 0).then(|| waypoints[j - 1].t))?;
+            let previous = (j > 0).then(|| waypoints[j - 1].t);
+            check_waypoint(&wf, w, spec, previous, limits.max_duration)?;
             if j == 0 || j == last {
                 check_rest(&format!("{wf}.dx"), w.dx.as_ref())?;
                 check_rest(&format!("{wf}.ddx"), w.ddx.as_ref())?;
@@ -645,8 +649,9 @@ fn check_waypoint(
     w: &Waypoint,
     spec: &LevelSpec,
     previous: Option<f64>,
+    max_duration: f64,
 ) -> Result<(), TrajectoryError> {
-    check_time(&format!("{wf}.t"), w.t, previous)?;
+    check_time(&format!("{wf}.t"), w.t, previous, max_duration)?;
     let m = spec.dim;
     let what = |n: &str| format!("level {} ({}) has {m} {n}", spec.level, spec.name);
     let xf = format!("{wf}.x");
@@ -738,7 +743,8 @@ fn joint_tracks<const N: usize>(
     let what = format!("the robot's {N} joints");
     for (j, p) in points.iter().enumerate() {
         let pf = format!("points[{}]", j + 1);
-        check_time(&format!("{pf}.t"), p.t, (j > 0).then(|| points[j - 1].t))?;
+        let previous = (j > 0).then(|| points[j - 1].t);
+        check_time(&format!("{pf}.t"), p.t, previous, limits.max_duration)?;
         check_values(&format!("{pf}.q"), &p.q, N, &what)?;
         for (name, values) in [("qd", &p.qd), ("qdd", &p.qdd)] {
             if let Some(v) = values {
