@@ -336,7 +336,7 @@ impl Track {
     pub(super) fn write<const N: usize>(&self, t: f64, out: &mut Desired<N>) {
         let (o, m) = (self.offset, self.dim);
         let n = self.times.len();
-        let rest = if !(t >= self.times[0]) {
+        let rest = if t.is_nan() || t < self.times[0] {
             Some(0)
         } else if t >= self.times[n - 1] {
             Some(n - 1)

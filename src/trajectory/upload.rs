@@ -125,8 +125,7 @@ impl Upload {
                                 (Some(_), Some(_)) => "has both hold and waypoints",
                                 (Some(false), None) => "has \"hold\": false and no waypoints",
                                 _ => "has neither hold nor waypoints",
-                            }
-                            .into(),
+                            },
                         }),
                     })
                     .collect::<Result<_, _>>()?;
