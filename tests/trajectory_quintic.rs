@@ -278,3 +278,54 @@ fn approach_joins_the_plan() {
     assert!((m.x - p.x).norm() < 1e-6 && (m.dx - p.dx).norm() < 1e-5);
     assert!((m.ddx - p.ddx).norm() < 1e-4);
 }
+
+fn planar() -> (Hierarchy<6>, Model<6>) {
+    let config = HierarchyConfig::load(&repo_path("config/hierarchy-planar6-sim1.toml")).unwrap();
+    let model: Model<6> =
+        ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
+    (Hierarchy::new(&config, &model).unwrap(), model)
+}
+
+/// Planar angles are not wrapped: the deviation and the approach take the short way round,
+/// and the joint-space form's angle is unwrapped across ±π.
+#[test]
+fn planar_angles_take_the_short_way() {
+    let (hierarchy, model) = planar();
+    let mut limits = TrajectoryLimits::default();
+    limits.translation.velocity = 100.0;
+    limits.translation.acceleration = 1000.0;
+    let angle = LevelUpload::Waypoints(vec![wp(0.0, &[3.0]), wp(2.0, &[3.3])]);
+    let hold = || LevelUpload::Hold;
+    let upload = Upload::Levels(vec![hold(), angle, hold(), hold(), hold()]);
+    let (plan, _) = Plan::build(&upload, &hierarchy, &model, &limits).unwrap();
+    let o = hierarchy.levels()[1].offset;
+    let mut from = Desired::<6>::default();
+    from.x[o] = -3.0; // 3.283 rad
+    let short = 2.0 * std::f64::consts::PI - 6.0;
+    assert!((plan.start_deviation(&from)[1] - short).abs() < 1e-12);
+    let (approach, summary) = plan.with_approach(&from, 1.0).unwrap();
+    assert!((approach.at(0.0).x[o] - (3.0 + short)).abs() < 1e-12);
+    assert!((approach.at(1.0).x[o] - 3.0).abs() < 1e-12);
+    assert!(summary.levels[1].peak_velocity < 1.875 * short + 1e-9);
+
+    // Joint space: the TCP angle q2 + … + q6 goes from 3.0 to 3.4 rad.
+    let q0 = [0.0, 0.6, 0.6, 0.6, 0.6, 0.6];
+    let mut q1 = q0;
+    q1[1] = 1.0;
+    let upload = Upload::Joints(lwrd::trajectory::JointUpload {
+        joint_names: None,
+        points: vec![
+            lwrd::trajectory::JointPoint { t: 0.0, q: q0.to_vec(), qd: None, qdd: None },
+            lwrd::trajectory::JointPoint { t: 2.0, q: q1.to_vec(), qd: None, qdd: None },
+        ],
+    });
+    let (plan, _) = Plan::build(&upload, &hierarchy, &model, &limits).unwrap();
+    let mut previous = plan.at(0.0).x[o];
+    assert!((previous - 3.0).abs() < 1e-9);
+    for k in 1..=200 {
+        let x = plan.at(k as f64 * 0.01).x[o];
+        assert!(x >= previous - 1e-12 && x - previous < 0.01, "a jump at {k}: {previous} → {x}");
+        previous = x;
+    }
+    assert!((previous - 3.4).abs() < 1e-9);
+}
