@@ -28,6 +28,12 @@ fn build(file: &str, hierarchy: &Hierarchy<7>, model: &Model<7>) -> Plan<7> {
     Plan::build(&upload, hierarchy, model, &limits).unwrap().0
 }
 
+/// A plan goes to the RT thread in a `Box` over a ring: it must be `Send`.
+const _: fn() = || {
+    fn send<T: Send>() {}
+    send::<Plan<7>>();
+};
+
 #[test]
 fn evaluating_plans_does_not_allocate() {
     let config = HierarchyConfig::load(&repo_path("config/hierarchy-lwr.toml")).unwrap();
