@@ -65,6 +65,24 @@ enum Command {
         #[arg(long)]
         start: bool,
     },
+    /// Self-test of the robot PC, without the robot: real-time privileges, memory locking,
+    /// kernel, clock source, CPU governor, isolated CPUs, the configuration, the FRI port,
+    /// and the daemon's loop against the simulated KRC over loopback. PASS / WARN / FAIL per
+    /// item; exit status 1 if any item FAILs. Stop the daemon first.
+    Check {
+        /// The configuration file.
+        #[arg(long, default_value = "config/lwrd.toml")]
+        config: PathBuf,
+        /// The simulated KRC's configuration, for the loop.
+        #[arg(long, default_value = "config/sim.toml")]
+        sim: PathBuf,
+        /// Seconds the loop holds engaged.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Run the simulated KRC: an emulated KRC2lr with FRI that sends measurement datagrams
     /// to the remote over UDP, takes its commands, runs the KRL handshake and the
     /// controller's checks, and moves a simulated LWR. Settings in brackets are the keys of
@@ -511,6 +529,18 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             Ok(())
+        }
+        Command::Check { config, sim, seconds, json } => {
+            let report = lwrd::daemon::check::check(&config, &sim, seconds)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{report}");
+            }
+            match report.count(lwrd::daemon::check::Verdict::Fail) {
+                0 => Ok(()),
+                n => Err(format!("check: {n} of {} items FAIL", report.items.len()).into()),
+            }
         }
         Command::SimPeer { config, overrides } => {
             lwrd::sim::peer::main(&config, &overrides).map(|_| ()).map_err(Into::into)

@@ -2,6 +2,7 @@
 //! run on the real-time thread), independent of the transport so that it can be tested
 //! against the simulated KRC in process.
 
+pub mod check;
 mod config;
 mod cycle;
 mod demo;
