@@ -133,10 +133,11 @@ fn the_program_touches_the_user_data_only_through_the_named_indices() {
                     "{array}{index}] in `{line}`"
                 );
                 let after = rest[index.len() + 1..].trim_start();
-                if array == "$FRI_TO_INT[" && index != "I" && after.starts_with('=') {
-                    if let Some(value) = after.strip_prefix('=').filter(|v| !v.starts_with('=')) {
-                        assert!(value.trim().starts_with("LWRD_"), "named value: `{line}`");
-                    }
+                if array == "$FRI_TO_INT["
+                    && index != "I"
+                    && let Some(value) = after.strip_prefix('=').filter(|v| !v.starts_with('='))
+                {
+                    assert!(value.trim().starts_with("LWRD_"), "named value: `{line}`");
                 }
             }
         }

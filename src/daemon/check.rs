@@ -242,7 +242,7 @@ fn check_rt_privileges(rt: &RtConfig) -> Item {
         .map_err(|e| e.to_string())
         .and_then(|t| t.join().map_err(|_| "the probe thread panicked".to_owned()))
         .and_then(|r| r.map_err(|e| e.to_string()));
-    let numbers = json!({
+    let details = json!({
         "priority": rt.priority,
         "rlimit_rtprio_soft": limit_json(soft),
         "rlimit_rtprio_hard": limit_json(hard),
@@ -263,7 +263,7 @@ fn check_rt_privileges(rt: &RtConfig) -> Item {
                 "{} priority {} set{pinned} and read back; {grounds}",
                 report.policy, report.priority
             ),
-            numbers,
+            details,
         ),
         Err(error) => {
             let hint = if cap || by_limit {
@@ -275,7 +275,7 @@ fn check_rt_privileges(rt: &RtConfig) -> Item {
                 "rt-privileges",
                 degraded(rt.require_rt),
                 format!("{error}; {grounds}{hint}"),
-                numbers,
+                details,
             )
         }
     }
@@ -284,7 +284,7 @@ fn check_rt_privileges(rt: &RtConfig) -> Item {
 fn check_memlock(rt: &RtConfig) -> Item {
     let (soft, _) = rlimit(libc::RLIMIT_MEMLOCK);
     let cap = has_capability(CAP_IPC_LOCK);
-    let numbers = json!({
+    let details = json!({
         "rlimit_memlock_bytes": limit_json(soft),
         "cap_ipc_lock": cap,
         "lock_memory": rt.lock_memory,
@@ -299,7 +299,7 @@ fn check_memlock(rt: &RtConfig) -> Item {
             "memlock",
             Verdict::Warn,
             format!("rt.lock_memory = false: the RT thread can take page faults; {grounds}"),
-            numbers,
+            details,
         );
     }
     if soft.is_some() && !cap {
@@ -311,7 +311,7 @@ fn check_memlock(rt: &RtConfig) -> Item {
                  (allocations past the limit would fail later): set LimitMEMLOCK=infinity or \
                  memlock unlimited; {grounds}"
             ),
-            numbers,
+            details,
         );
     }
     // SAFETY: mlockall and munlockall have no memory-safety preconditions; nothing is
@@ -325,14 +325,14 @@ fn check_memlock(rt: &RtConfig) -> Item {
             "memlock",
             Verdict::Pass,
             format!("mlockall(MCL_CURRENT | MCL_FUTURE) works; {grounds}"),
-            numbers,
+            details,
         )
     } else {
         item(
             "memlock",
             degraded(rt.require_rt),
             format!("mlockall(MCL_CURRENT | MCL_FUTURE) refused: {errno}; {grounds}"),
-            numbers,
+            details,
         )
     }
 }
@@ -345,11 +345,11 @@ fn check_kernel(require_rt: bool) -> Item {
     let sysfs = read_trimmed("/sys/kernel/realtime");
     let version = read_trimmed("/proc/sys/kernel/version").unwrap_or_default();
     let release = read_trimmed("/proc/sys/kernel/osrelease").unwrap_or_default();
-    let numbers = json!({ "release": release, "version": version, "sys_kernel_realtime": sysfs });
+    let details = json!({ "release": release, "version": version, "sys_kernel_realtime": sysfs });
     let by_sysfs = sysfs.as_deref() == Some("1");
     if by_sysfs || version.contains("PREEMPT_RT") {
         let how = if by_sysfs { "/sys/kernel/realtime = 1" } else { "uname -v says PREEMPT_RT" };
-        item("kernel", Verdict::Pass, format!("{release} is PREEMPT_RT ({how})"), numbers)
+        item("kernel", Verdict::Pass, format!("{release} is PREEMPT_RT ({how})"), details)
     } else {
         item(
             "kernel",
@@ -359,7 +359,7 @@ fn check_kernel(require_rt: bool) -> Item {
                  worst-case latencies of milliseconds",
                 sysfs.as_deref().unwrap_or("absent")
             ),
-            numbers,
+            details,
         )
     }
 }
@@ -368,9 +368,9 @@ fn check_clocksource() -> Item {
     let dir = "/sys/devices/system/clocksource/clocksource0";
     let current = read_trimmed(&format!("{dir}/current_clocksource"));
     let available = read_trimmed(&format!("{dir}/available_clocksource")).unwrap_or_default();
-    let numbers = json!({ "current": current, "available": available });
+    let details = json!({ "current": current, "available": available });
     match current.as_deref() {
-        Some("tsc") => item("clocksource", Verdict::Pass, "tsc".into(), numbers),
+        Some("tsc") => item("clocksource", Verdict::Pass, "tsc".into(), details),
         Some(other) => item(
             "clocksource",
             Verdict::Warn,
@@ -378,9 +378,9 @@ fn check_clocksource() -> Item {
                 "{other}, not tsc (available: {available}): reading the clock costs more; an \
                  unstable TSC makes the kernel leave it"
             ),
-            numbers,
+            details,
         ),
-        None => item("clocksource", Verdict::Warn, format!("{dir} not readable"), numbers),
+        None => item("clocksource", Verdict::Warn, format!("{dir} not readable"), details),
     }
 }
 
@@ -409,9 +409,12 @@ fn check_governor(rt: &RtConfig) -> Item {
                 .map(|g| (cpu, g))
         })
         .collect();
-    let numbers = json!({
+    let details = json!({
         "cpus": cpus,
-        "governors": governors.iter().map(|(c, g)| json!({"cpu": c, "governor": g})).collect::<Vec<_>>(),
+        "governors": governors
+            .iter()
+            .map(|(c, g)| json!({"cpu": c, "governor": g}))
+            .collect::<Vec<_>>(),
     });
     let which = if rt.cpu.is_some() { "rt.cpu" } else { "every online CPU (rt.cpu unset)" };
     if governors.is_empty() {
@@ -421,7 +424,7 @@ fn check_governor(rt: &RtConfig) -> Item {
             format!(
                 "no cpufreq governor readable for {which} {cpus:?}: a VM, or no scaling driver"
             ),
-            numbers,
+            details,
         );
     }
     let slow: Vec<String> = governors
@@ -430,7 +433,7 @@ fn check_governor(rt: &RtConfig) -> Item {
         .map(|(c, g)| format!("cpu{c} {g}"))
         .collect();
     if slow.is_empty() && governors.len() == cpus.len() {
-        item("cpu-governor", Verdict::Pass, format!("performance on {which} {cpus:?}"), numbers)
+        item("cpu-governor", Verdict::Pass, format!("performance on {which} {cpus:?}"), details)
     } else {
         item(
             "cpu-governor",
@@ -442,7 +445,7 @@ fn check_governor(rt: &RtConfig) -> Item {
                 governors.len(),
                 cpus.len()
             ),
-            numbers,
+            details,
         )
     }
 }
@@ -451,7 +454,7 @@ fn check_isolation(rt: &RtConfig) -> Item {
     let isolated = cpu_list("/sys/devices/system/cpu/isolated");
     let nohz = cpu_list("/sys/devices/system/cpu/nohz_full");
     let online = cpu_list("/sys/devices/system/cpu/online");
-    let numbers =
+    let details =
         json!({ "rt_cpu": rt.cpu, "isolated": isolated, "nohz_full": nohz, "online": online });
     let lists = format!("isolated {isolated:?}, nohz_full {nohz:?}, online {online:?}");
     match rt.cpu {
@@ -459,13 +462,13 @@ fn check_isolation(rt: &RtConfig) -> Item {
             "isolated-cpus",
             Verdict::Warn,
             format!("rt.cpu unset: the RT thread is not pinned; {lists}"),
-            numbers,
+            details,
         ),
         Some(cpu) if !online.is_empty() && !online.contains(&cpu) => item(
             "isolated-cpus",
             degraded(rt.require_rt),
             format!("rt.cpu = {cpu} is not online; {lists}"),
-            numbers,
+            details,
         ),
         Some(cpu) if isolated.contains(&cpu) => {
             let tick = if nohz.contains(&cpu) { "and nohz_full" } else { "(not nohz_full)" };
@@ -473,7 +476,7 @@ fn check_isolation(rt: &RtConfig) -> Item {
                 "isolated-cpus",
                 Verdict::Pass,
                 format!("rt.cpu = {cpu} isolated {tick}; {lists}"),
-                numbers,
+                details,
             )
         }
         Some(cpu) => item(
@@ -483,13 +486,13 @@ fn check_isolation(rt: &RtConfig) -> Item {
                 "rt.cpu = {cpu} is not isolated (kernel command line isolcpus={cpu} \
                  nohz_full={cpu}); {lists}"
             ),
-            numbers,
+            details,
         ),
     }
 }
 
 fn check_fri_port(fri: &FriSocketConfig) -> Item {
-    let numbers =
+    let details =
         json!({ "bind": fri.bind.to_string(), "dscp": fri.dscp, "priority": fri.priority });
     match FriSocket::bind(fri) {
         Ok(socket) => {
@@ -505,7 +508,7 @@ fn check_fri_port(fri: &FriSocketConfig) -> Item {
                     "fri-port",
                     Verdict::Pass,
                     format!("{} binds ({options})", report.local),
-                    numbers,
+                    details,
                 )
             } else {
                 item(
@@ -516,7 +519,7 @@ fn check_fri_port(fri: &FriSocketConfig) -> Item {
                         report.local,
                         report.warnings.join("; ")
                     ),
-                    numbers,
+                    details,
                 )
             }
         }
@@ -527,9 +530,9 @@ fn check_fri_port(fri: &FriSocketConfig) -> Item {
                 "{bind} is in use: is lwrd running (systemctl stop lwrd), or another FRI \
                  program? ({errno})"
             ),
-            numbers,
+            details,
         ),
-        Err(error) => item("fri-port", Verdict::Fail, error.to_string(), numbers),
+        Err(error) => item("fri-port", Verdict::Fail, error.to_string(), details),
     }
 }
 
@@ -539,7 +542,7 @@ fn judge_loop(bench: Result<LoopBench, String>, require_rt: bool) -> Item {
         Err(e) => return item("loop", Verdict::Fail, format!("did not run: {e}"), json!({})),
     };
     let t = &bench.timing;
-    let numbers = json!({
+    let details = json!({
         "seconds": bench.seconds,
         "policy": bench.policy,
         "cycles": t.cycles,
@@ -580,5 +583,5 @@ fn judge_loop(bench: Result<LoopBench, String>, require_rt: bool) -> Item {
     } else {
         Verdict::Pass
     };
-    item("loop", verdict, summary, numbers)
+    item("loop", verdict, summary, details)
 }
