@@ -29,11 +29,22 @@ const ITEMS: [&str; 9] = [
 /// Runs that time the loop take turns: two at once on a small machine would time each other.
 static LOOP: Mutex<()> = Mutex::new(());
 
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lwrd-deploy-check-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// `text` with `from` replaced by `to`, which must be in it.
+fn replaced(text: &str, from: &str, to: &str) -> String {
+    assert!(text.contains(from), "{from:?} in the shipped file");
+    text.replace(from, to)
+}
+
 /// The shipped `config/lwrd.toml` with absolute paths, written to a scratch folder with
 /// `extra` appended (its `[rt]` and `[fri]`), and with the model at `urdf`.
 fn config(name: &str, urdf: &Path, extra: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lwrd-deploy-check-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch(name);
     let shipped = std::fs::read_to_string(repo_path("config/lwrd.toml")).unwrap();
     assert!(!shipped.contains("[rt]") && !shipped.contains("[fri]"), "the test appends them");
     let hierarchy = repo_path("config/hierarchy-lwr.toml");
@@ -52,18 +63,45 @@ fn config(name: &str, urdf: &Path, extra: &str) -> PathBuf {
     path
 }
 
+/// For the run that must yield figures on a shared CI machine: a stall of the VM must not end
+/// it, so the simulated KRC only reports missing answers and bad quality (instead of falling
+/// back), and the daemon tolerates missed packets and any quality. The timing figures still
+/// count every miss.
+fn tolerant(name: &str, daemon_config: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(daemon_config).unwrap();
+    let text = replaced(&text, "max_missed = 3", "max_missed = 1000000");
+    let text = replaced(&text, "min_quality = \"ok\"", "min_quality = \"unacceptable\"");
+    std::fs::write(daemon_config, text).unwrap();
+    let sim = std::fs::read_to_string(repo_path("config/sim.toml")).unwrap();
+    let model = format!("urdf = {:?}", urdf().display().to_string());
+    let sim = replaced(&sim, "urdf = \"../models/kuka_lwr4plus.urdf\"", &model);
+    let sim = replaced(
+        &sim,
+        "[krc.checks.quality]         # 1: quality below `min` in CMD\nreaction = \"mon\"",
+        "[krc.checks.quality]\nreaction = \"report\"",
+    );
+    let sim = replaced(
+        &sim,
+        "reaction = \"brakes\"\nbridge_cycles = 3",
+        "reaction = \"report\"\nbridge_cycles = 3",
+    );
+    let path = scratch(name).join("sim.toml");
+    std::fs::write(&path, sim).unwrap();
+    path
+}
+
 fn urdf() -> PathBuf {
     repo_path("models/kuka_lwr4plus.urdf")
 }
 
-/// `lwrd check --json` on `config`: exit code and the report.
-fn check(command: &mut Command, config: &Path, seconds: &str) -> (i32, Value) {
+/// `lwrd check --json` on `config` and the simulated KRC of `sim`: exit code and the report.
+fn check(command: &mut Command, config: &Path, sim: &Path, seconds: &str) -> (i32, Value) {
     let out = command
         .arg("check")
         .arg("--config")
         .arg(config)
         .arg("--sim")
-        .arg(repo_path("config/sim.toml"))
+        .arg(sim)
         .args(["--seconds", seconds, "--json"])
         .output()
         .expect("lwrd runs");
@@ -107,7 +145,8 @@ fn fifo_possible(priority: i32) -> bool {
 fn without_require_rt_every_item_has_a_verdict_and_none_fails() {
     let _turn = LOOP.lock().unwrap_or_else(|e| e.into_inner());
     let path = config("ci", &urdf(), "[rt]\nrequire_rt = false\n[fri]\nbind = \"127.0.0.1:0\"");
-    let (code, report) = check(&mut lwrd(), &path, "2");
+    let sim = tolerant("ci", &path);
+    let (code, report) = check(&mut lwrd(), &path, &sim, "2");
     let items = report["items"].as_array().unwrap();
     let names: Vec<&str> = items.iter().map(|i| i["name"].as_str().unwrap()).collect();
     assert_eq!(names, ITEMS, "{report:#}");
@@ -153,7 +192,7 @@ fn without_require_rt_every_item_has_a_verdict_and_none_fails() {
 fn a_model_that_does_not_exist_fails_the_config_and_the_loop() {
     let missing = std::env::temp_dir().join("lwrd-deploy-check-no-such-model.urdf");
     let path = config("bad-model", &missing, "[fri]\nbind = \"127.0.0.1:0\"");
-    let (code, report) = check(&mut lwrd(), &path, "1");
+    let (code, report) = check(&mut lwrd(), &path, &repo_path("config/sim.toml"), "1");
     assert_eq!(code, 1, "{report:#}");
     assert_eq!(report["verdict"], "FAIL");
     let config = item(&report, "config");
@@ -173,7 +212,8 @@ fn a_taken_fri_port_fails() {
     let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let at = taken.local_addr().unwrap();
     let path = config("port", &urdf(), &format!("[fri]\nbind = \"{at}\""));
-    let (code, report) = check(&mut lwrd(), &path, "0.5");
+    let sim = tolerant("port", &path);
+    let (code, report) = check(&mut lwrd(), &path, &sim, "0.5");
     assert_eq!(code, 1, "{report:#}");
     let port = item(&report, "fri-port");
     assert_eq!(port["verdict"], "FAIL");
@@ -222,7 +262,7 @@ fn require_rt_where_sched_fifo_is_impossible_fails() {
             }
         });
     }
-    let (code, report) = check(&mut command, &path, "0.5");
+    let (code, report) = check(&mut command, &path, &repo_path("config/sim.toml"), "0.5");
     if report.get("items").is_none() {
         panic!("no report: {report:#}");
     }

@@ -12,7 +12,7 @@
 //! | `cpu-governor` | `performance` on the CPUs the RT thread may use | another governor, or no cpufreq | |
 //! | `isolated-cpus` | `rt.cpu` is in `/sys/devices/system/cpu/isolated` | not isolated, or `rt.cpu` unset | `rt.cpu` offline, `require_rt = true` |
 //! | `fri-port` | `fri.bind` binds with its options | an option refused (DSCP, `SO_PRIORITY`) | in use, or not bindable |
-//! | `loop` | the daemon against the simulated KRC over loopback in real time ([`bench_loop`]): latency p99.9 ≤ 300 µs, no cycle missed, none later than 1 ms, no fault | a missed or late cycle | p99.9 > 300 µs, more than 3 misses in a row, or a fault (WARN with `require_rt = false`); the loop does not run |
+//! | `loop` | the daemon against the simulated KRC over loopback in real time ([`bench_loop`]): latency p99.9 ≤ 300 µs, no cycle missed, none later than 1 ms, no fault | a missed or late cycle | p99.9 > 300 µs, more than 3 misses in a row, or a fault, also one before the hold began (WARN with `require_rt = false`); the loop does not run (configuration, socket, RT thread refused) |
 //!
 //! The items that only a real-time machine passes degrade to WARN when `rt.require_rt =
 //! false` (development machines, CI), so the verdict there is WARN, not FAIL. Nothing here
@@ -21,6 +21,7 @@
 
 use super::config::DaemonConfig;
 use super::demo::{LoopBench, bench_loop};
+use super::host::DaemonError;
 use crate::rt::{self, Errno, FriSocket, FriSocketConfig, RtConfig, SocketError};
 use serde::Serialize;
 use serde_json::{Map, Value, json};
@@ -159,7 +160,7 @@ pub fn check(config: &Path, sim: &Path, seconds: f64) -> Result<CheckReport, Che
         check_fri_port(&fri),
     ];
     items.push(if config_ok {
-        judge_loop(bench_loop(config, sim, seconds).map_err(|e| e.to_string()), require_rt)
+        judge_loop(bench_loop(config, sim, seconds), require_rt)
     } else {
         item("loop", Verdict::Fail, "not run: the configuration does not build".into(), json!({}))
     });
@@ -536,9 +537,20 @@ fn check_fri_port(fri: &FriSocketConfig) -> Item {
     }
 }
 
-fn judge_loop(bench: Result<LoopBench, String>, require_rt: bool) -> Item {
+fn judge_loop(bench: Result<LoopBench, Box<dyn std::error::Error>>, require_rt: bool) -> Item {
     let bench = match bench {
         Ok(b) => b,
+        // It ran, but a fault (the simulated KRC falling back after missed answers, or the
+        // daemon's own safety) ended it before the hold began: a timing failure.
+        Err(e)
+            if matches!(
+                e.downcast_ref::<DaemonError>(),
+                Some(DaemonError::Timeout { fault: Some(_), .. })
+            ) =>
+        {
+            let reason = format!("faulted before the hold began, no figures: {e}");
+            return item("loop", degraded(require_rt), reason, json!({}));
+        }
         Err(e) => return item("loop", Verdict::Fail, format!("did not run: {e}"), json!({})),
     };
     let t = &bench.timing;
