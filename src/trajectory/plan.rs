@@ -190,15 +190,16 @@ fn check_rest(field: &str, values: Option<&Vec<f64>>) -> Result<(), TrajectoryEr
     }
 }
 
+/// A joint value within its limits; `field` names it (made only for the error).
 fn check_joint(
-    field: &str,
+    field: impl FnOnce() -> String,
     (name, lower, upper): &(String, f64, f64),
     value: f64,
     t: f64,
 ) -> Result<(), TrajectoryError> {
     if value < *lower || value > *upper {
         return Err(TrajectoryError::JointLimit {
-            field: field.into(),
+            field: field(),
             joint: name.clone(),
             value,
             lower: *lower,
@@ -487,12 +488,12 @@ impl<const N: usize> Plan<N> {
                         TrajectoryError::AccelerationLimit { field, what, value, max, unit, t }
                     }
                 };
-                let level = format!("level {} ({})", i + 1, spec.name);
+                let level = || format!("level {} ({})", i + 1, spec.name);
                 let (v, a) = if spec.kind == Kind::Joints {
                     for r in 0..m {
                         let joint = &spec.joints[r];
-                        check_joint(&field(), joint, d.x[o + r], t)?;
-                        let what = || format!("joint {} of {level}", joint.0);
+                        check_joint(field, joint, d.x[o + r], t)?;
+                        let what = || format!("joint {} of {}", joint.0, level());
                         if d.dx[o + r].abs() > spec.velocity[r] {
                             return Err(exceeded(what(), d.dx[o + r], spec.velocity[r], true));
                         }
@@ -504,10 +505,10 @@ impl<const N: usize> Plan<N> {
                 } else {
                     let (v, a) = (d.dx.rows(o, m).norm(), d.ddx.rows(o, m).norm());
                     if v > spec.velocity[0] {
-                        return Err(exceeded(level, v, spec.velocity[0], true));
+                        return Err(exceeded(level(), v, spec.velocity[0], true));
                     }
                     if a > spec.acceleration {
-                        return Err(exceeded(level, a, spec.acceleration, false));
+                        return Err(exceeded(level(), a, spec.acceleration, false));
                     }
                     (v, a)
                 };
@@ -679,7 +680,7 @@ fn check_waypoint(
         }
     }
     for (r, joint) in spec.joints.iter().enumerate() {
-        check_joint(&format!("{xf}[{}]", r + 1), joint, w.x[r], w.t)?;
+        check_joint(|| format!("{xf}[{}]", r + 1), joint, w.x[r], w.t)?;
     }
     Ok(())
 }
@@ -752,7 +753,7 @@ fn joint_tracks<const N: usize>(
             }
         }
         for (c, &k) in order.iter().enumerate() {
-            check_joint(&format!("{pf}.q[{}]", c + 1), &joint_limits[k], p.q[c], p.t)?;
+            check_joint(|| format!("{pf}.q[{}]", c + 1), &joint_limits[k], p.q[c], p.t)?;
         }
         if j == 0 || j == last {
             check_rest(&format!("{pf}.qd"), p.qd.as_ref())?;
@@ -788,7 +789,7 @@ fn joint_tracks<const N: usize>(
         let t = (s as f64 * CHECK_PERIOD).min(duration);
         let d = joint_space(t);
         for k in 0..N {
-            check_joint("points", &joint_limits[k], d.x[k], t)?;
+            check_joint(|| "points".into(), &joint_limits[k], d.x[k], t)?;
             let what = || format!("joint {}", joints[k].name);
             let max_v = joints[k].limits.velocity * limits.joints.velocity_fraction;
             if d.dx[k].abs() > max_v {
