@@ -289,6 +289,14 @@ impl DaemonConfig {
     /// # Errors
     /// [`ConfigError`] naming the key and value (or the model's / hierarchy's error).
     pub fn build(&self) -> Result<(Model<N>, super::Session), ConfigError> {
+        self.socket
+            .validate()
+            .map_err(|(key, value, reason)| ConfigError::Value { key, value, reason })?;
+        self.trajectory.validate().map_err(|e| ConfigError::Value {
+            key: "trajectory".into(),
+            value: e.field().unwrap_or("").to_owned(),
+            reason: e.to_string(),
+        })?;
         let hierarchy_path = self.dir.join(&self.controller.hierarchy);
         let hierarchy_config = HierarchyConfig::load(&hierarchy_path)?;
         let model: Model<N> = match (&self.model, &hierarchy_config.model) {

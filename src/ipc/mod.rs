@@ -93,17 +93,16 @@ impl SocketConfig {
     /// Checks every value.
     ///
     /// # Errors
-    /// A message naming the key and the value.
-    pub fn validate(&self) -> Result<(), String> {
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("socket.{key} = {v}: give a positive number of seconds"))
-            }
+    /// The key (`socket.stop_time`), the value and what it must be.
+    pub fn validate(&self) -> Result<(), (String, String, String)> {
+        let bad = |key: &str, v: String, reason: &str| {
+            Err((format!("socket.{key}"), v, reason.to_owned()))
         };
-        positive("stop_time", self.stop_time)?;
-        positive("gain_ramp", self.gain_ramp)?;
+        for (key, v) in [("stop_time", self.stop_time), ("gain_ramp", self.gain_ramp)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, v.to_string(), "give a positive number of seconds");
+            }
+        }
         for (key, v, min) in [
             ("max_line_bytes", self.max_line_bytes, 1024),
             ("max_clients", self.max_clients, 1),
@@ -111,7 +110,7 @@ impl SocketConfig {
             ("max_uploads", self.max_uploads, 1),
         ] {
             if v < min {
-                return Err(format!("socket.{key} = {v}: at least {min}"));
+                return bad(key, v.to_string(), &format!("at least {min}"));
             }
         }
         Ok(())
