@@ -86,6 +86,16 @@ enum Command {
         #[command(subcommand)]
         command: ControlCommand,
     },
+    /// Draw a recording (an MCAP file of the recorder, also one cut short by a crash):
+    /// task error and energy per level, joint torques against their limits, the latency
+    /// histogram, as PNG files; prints the files written.
+    Plot {
+        /// The recording.
+        file: PathBuf,
+        /// Output folder (default: next to the file, named after it without `.mcap`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Reproduce the paper's simulations (Section VI) and experiments (Section VII) in
     /// simulation: CSV time series, a JSON summary and PNG plots per scenario.
     Paper {
@@ -477,6 +487,19 @@ fn paper(
     Ok(())
 }
 
+fn plot(file: PathBuf, out: Option<PathBuf>) -> Result<()> {
+    let out = out.unwrap_or_else(|| file.with_extension(""));
+    if out == file {
+        return Err(
+            format!("{}: give --out (the file has no extension to drop)", file.display()).into()
+        );
+    }
+    for path in lwrd::record::plot_recording(&file, &out)? {
+        println!("{}", path.display());
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { config, sim, lockstep, duration } => {
@@ -560,6 +583,7 @@ fn run(cli: Cli) -> Result<()> {
             let eval = ControlEval { hierarchy, q, dq, des, law, tau_ext, pretty };
             dispatch(&ModelConfig::load(&model_path)?, eval)
         }
+        Command::Plot { file, out } => plot(file, out),
         Command::Paper { scenario, out, duration, draws, seed, mismatch, substeps, config_dir } => {
             paper(scenario, out, duration, draws, seed, mismatch, substeps, config_dir)
         }
