@@ -542,6 +542,26 @@ fn kill_child() {
     }
 }
 
+/// Messages readable from the start of `bytes` (a recording cut short), checking that each
+/// channel's sequence numbers run without a gap.
+fn readable_prefix(bytes: &[u8]) -> usize {
+    let Ok(stream) =
+        mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
+    else {
+        return 0;
+    };
+    let mut next: BTreeMap<String, u32> = BTreeMap::new();
+    let mut n = 0;
+    for m in stream {
+        let Ok(m) = m else { break };
+        let seq = next.entry(m.channel.topic.clone()).or_insert(1);
+        assert_eq!(m.sequence, *seq, "{} after {n} messages", m.channel.topic);
+        *seq += 1;
+        n += 1;
+    }
+    n
+}
+
 #[test]
 fn a_killed_recorder_leaves_a_file_readable_up_to_its_last_chunk() {
     let dir = out_dir("kill");
@@ -596,6 +616,25 @@ fn a_killed_recorder_leaves_a_file_readable_up_to_its_last_chunk() {
     for (k, t) in times.iter().enumerate() {
         assert_eq!(*t, k as u64 * 1_000_000, "record {k}");
     }
+    // Cut short anywhere (every 4 KiB), a recording reads as a prefix of what was written:
+    // no panic, sequence numbers without gaps, more bytes never fewer messages.
+    let mut previous = 0;
+    for cut in (0..bytes.len()).step_by(4096).chain([bytes.len()]) {
+        let n = readable_prefix(&bytes[..cut]);
+        assert!(n >= previous, "{cut} bytes: {n} messages, fewer than {previous}");
+        previous = n;
+    }
+    // And `lwrd plot` draws it.
+    let out = dir.join("plots");
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_lwrd"))
+        .arg("plot")
+        .arg(&path)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert_eq!(String::from_utf8_lossy(&output.stdout).lines().count(), 4);
     eprintln!(
         "killed after {flushed} records on disk; {} read back from {} bytes; stream ended with {:?}",
         times.len(),
