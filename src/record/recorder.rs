@@ -58,10 +58,18 @@
 //! written with one `write` to the file (no user-space buffer), so after a crash or
 //! `kill -9` the file holds every closed chunk and at most a torn last one, and nothing of
 //! the open chunk: at most `flush_seconds` or `chunk_bytes` of data are lost. Such a file
-//! has no summary or footer; it reads sequentially up to its last complete chunk
-//! (`mcap::MessageStream` with `Options::IgnoreEndMagic` yields those messages and then an
-//! error for the torn chunk, which `lwrd plot` reports and ignores; `mcap recover` rewrites
-//! it as a finished file).
+//! has no summary or footer, so indexed readers refuse it; it reads sequentially up to its
+//! last complete chunk: `mcap::MessageStream::new_with_options(bytes,
+//! Options::IgnoreEndMagic.into())` yields those messages and then ends, or yields an error
+//! for a torn last record (`tests/record_mcap.rs` checks both, on a `kill -9`ed recorder
+//! and on a file cut every 4 KiB). `lwrd plot` reads such a file as far as it goes;
+//! `mcap recover` rewrites it as a finished file.
+//!
+//! # Cost
+//!
+//! `benches/record.rs`: about 1.8 kB of JSON per cycle record uncompressed (0.6 kB with
+//! zstd, 1 kB with lz4, for a moving robot; less while holding); the recorder thread takes
+//! a few percent of one core at 1 kHz.
 
 use super::messages::{self, Event, Topic};
 use crate::daemon::{CycleRecord, DaemonConfig, FaultReport, N, Request, State, Status};
