@@ -71,8 +71,7 @@ fn malformed_requests_name_what_is_wrong() {
     let (_, code, field, m) = refused(r#"{"v":1,"id":5,"method":"start","params":{"id":"x"}}"#);
     assert_eq!((code, field.as_deref()), (ErrorCode::InvalidParams, Some("params")));
     assert!(m.starts_with("start:"), "{m}");
-    let (_, code, _, m) =
-        refused(r#"{"v":1,"id":5,"method":"start","params":{"id":1,"speed":2}}"#);
+    let (_, code, _, m) = refused(r#"{"v":1,"id":5,"method":"start","params":{"id":1,"speed":2}}"#);
     assert_eq!(code, ErrorCode::InvalidParams);
     assert!(m.contains("speed"), "{m}");
     let (_, code, _, _) = refused(r#"{"v":1,"id":5,"method":"status","params":{"x":1}}"#);

@@ -289,9 +289,11 @@ impl DaemonConfig {
     /// # Errors
     /// [`ConfigError`] naming the key and value (or the model's / hierarchy's error).
     pub fn build(&self) -> Result<(Model<N>, super::Session), ConfigError> {
-        self.socket
-            .validate()
-            .map_err(|(key, value, reason)| ConfigError::Value { key, value, reason })?;
+        self.socket.validate().map_err(|(key, value, reason)| ConfigError::Value {
+            key,
+            value,
+            reason,
+        })?;
         self.trajectory.validate().map_err(|e| ConfigError::Value {
             key: "trajectory".into(),
             value: e.field().unwrap_or("").to_owned(),
