@@ -39,6 +39,9 @@ enum Command {
         /// Stop after this much of the trajectory [s].
         #[arg(long, default_value_t = 12.0)]
         duration: f64,
+        /// Where the recording (MCAP) and its plots go.
+        #[arg(long, default_value = "out/demo")]
+        out: PathBuf,
     },
     /// Talk to a running daemon through its control socket.
     Ctl(CtlArgs),
@@ -692,8 +695,8 @@ fn init_logging(default: &str) {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { config, sim, trajectory, lockstep, duration } => {
-            lwrd::daemon::demo(&config, &sim, &trajectory, lockstep, duration)
+        Command::Demo { config, sim, trajectory, lockstep, duration, out } => {
+            lwrd::daemon::demo(&config, &sim, &trajectory, &out, lockstep, duration)
         }
         Command::Ctl(args) => ctl(args),
         Command::Run { config, start } => lwrd::daemon::run_daemon(&config, start),

@@ -239,6 +239,10 @@ pub struct DaemonConfig {
     /// `[socket]`: the control socket.
     #[serde(default)]
     pub socket: crate::ipc::SocketConfig,
+    /// `[record]`: the MCAP recorder (a relative directory is relative to the working
+    /// directory).
+    #[serde(default)]
+    pub record: crate::record::RecordConfig,
     /// The file's folder, for relative paths.
     #[serde(skip)]
     pub dir: PathBuf,
@@ -293,6 +297,11 @@ impl DaemonConfig {
             key,
             value,
             reason,
+        })?;
+        self.record.validate().map_err(|e| ConfigError::Value {
+            key: "record".into(),
+            value: String::new(),
+            reason: e.to_string(),
         })?;
         self.trajectory.validate().map_err(|e| ConfigError::Value {
             key: "trajectory".into(),

@@ -12,7 +12,8 @@
 
 use super::{Daemon, DaemonConfig, Request, State, Status};
 use crate::ipc::protocol::Method;
-use crate::ipc::{Client, Service, ctl};
+use crate::ipc::{Client, Recording, Service, ctl};
+use crate::record::RecordingInfo;
 use crate::rt::{ShutdownSignal, Watchdog, notify_ready, notify_stopping};
 use crate::sim::peer::{Clock, Overrides, Peer, SimConfig, Summary};
 use serde_json::{Value, json};
@@ -55,6 +56,7 @@ pub fn demo(
     daemon_config: &Path,
     sim_config: &Path,
     trajectory: &Path,
+    out: &Path,
     lockstep: bool,
     duration: f64,
 ) -> Result<()> {
@@ -87,19 +89,30 @@ pub fn demo(
     });
     let peer = Peer::new(&sim)?;
     println!("simulated KRC on {} ({clock:?} clock), {}", peer.local_addr()?, sim_config.display());
-    let service = Service::start(daemon, &config.socket, None)?;
+    // Every cycle into an MCAP file under `out`, plotted at the end.
+    let mut record = config.record.clone();
+    record.enabled = true;
+    record.directory = out.to_owned();
+    record.prefix = "demo".into();
+    let recording = Recording::new(record, RecordingInfo::from_daemon_config(daemon_config)?)?;
+    let service = Service::start(daemon, &config.socket, None, Some(recording))?;
     println!("control socket {}", service.socket_path().display());
     let stop = Arc::new(AtomicBool::new(false));
     let peer = spawn_peer(peer, Arc::clone(&stop), config.rt.priority);
 
     let outcome = drive(service.socket_path(), trajectory, duration);
-    let last = service.stop()?;
+    let (last, recorded) = service.stop()?;
     stop.store(true, Ordering::Relaxed);
     let summary: Summary = peer.join().map_err(|_| "the simulated KRC panicked")??;
     let _ = std::fs::remove_dir(&dir);
-    outcome?;
     summarise(&last, &summary);
-    Ok(())
+    for file in recorded.iter().flat_map(|r| &r.files) {
+        println!("recorded {}", file.display());
+        for png in crate::record::plot_recording(file, &file.with_extension(""))? {
+            println!("  plot {}", png.display());
+        }
+    }
+    outcome
 }
 
 /// The demo as a client of the control socket.
@@ -188,7 +201,22 @@ pub fn run(config_path: &Path, start: bool) -> Result<()> {
     for warning in &report.warnings {
         tracing::warn!("{warning}");
     }
-    let service = Service::start(daemon, &config.socket, Watchdog::from_env())?;
+    let recording = if config.record.enabled {
+        let mut record = config.record.clone();
+        // Under systemd, a relative directory lives in StateDirectory= (/var/lib/lwrd).
+        if let Some(state) =
+            std::env::var_os("STATE_DIRECTORY").filter(|_| record.directory.is_relative())
+        {
+            let state =
+                std::path::PathBuf::from(state.to_string_lossy().split(':').next().unwrap_or(""));
+            record.directory = state.join(&record.directory);
+        }
+        tracing::info!(directory = %record.directory.display(), "recording");
+        Some(Recording::new(record, RecordingInfo::from_daemon_config(config_path)?)?)
+    } else {
+        None
+    };
+    let service = Service::start(daemon, &config.socket, Watchdog::from_env(), recording)?;
     tracing::info!(socket = %service.socket_path().display(), "control socket up");
     notify_ready()?;
     let mut engaged = !start;
@@ -207,7 +235,10 @@ pub fn run(config_path: &Path, start: bool) -> Result<()> {
     }
     tracing::info!("stopping (blend out, friStop)");
     notify_stopping()?;
-    let last = service.stop()?;
+    let (last, recorded) = service.stop()?;
+    for file in recorded.iter().flat_map(|r| &r.files) {
+        tracing::info!(file = %file.display(), "recorded");
+    }
     tracing::info!(
         cycles = last.counters.cycles, state = ?last.state,
         "stopped after {} cycles in state {:?}", last.counters.cycles, last.state

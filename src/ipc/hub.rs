@@ -4,8 +4,11 @@
 //! iterations, logs session changes once, and answers the socket's requests — each
 //! validated here, off the RT thread, and handed to it through the lock-free rings.
 
-use super::protocol::{ErrorCode, Gain, Method, RpcError, SetGainsParams, UploadParams};
+use super::protocol::{
+    ErrorCode, Gain, Method, RecordParams, RpcError, SetGainsParams, UploadParams,
+};
 use crate::daemon::{CycleRecord, Daemon, DaemonError, LoopCommand, N, Request, State, Status};
+use crate::record::{RecordConfig, RecordSummary, Recorder, RecordingInfo};
 use crate::rt::Watchdog;
 use crate::trajectory::{Plan, Summary, TrajectoryError, Upload};
 use serde_json::{Value, json};
@@ -49,6 +52,32 @@ impl HubHandle {
     }
 }
 
+/// The recording the hub keeps: how to (re)start it, and the recorder when on.
+#[derive(Debug)]
+pub struct Recording {
+    /// `[record]`.
+    pub config: RecordConfig,
+    /// What every file says about the robot.
+    pub info: RecordingInfo,
+    /// The recorder, while recording.
+    pub recorder: Option<Recorder>,
+}
+
+impl Recording {
+    /// Starts recording now if `config.enabled`.
+    ///
+    /// # Errors
+    /// The recorder's error (a directory that cannot be made, a file that cannot be opened).
+    pub fn new(
+        config: RecordConfig,
+        info: RecordingInfo,
+    ) -> Result<Self, crate::record::RecordError> {
+        let recorder =
+            if config.enabled { Some(Recorder::spawn(&config, info.clone())?) } else { None };
+        Ok(Self { config, info, recorder })
+    }
+}
+
 /// Settings of the hub (from `[socket]`).
 #[derive(Debug, Clone, Copy)]
 pub struct HubConfig {
@@ -65,7 +94,7 @@ pub struct HubConfig {
 pub struct Hub {
     handle: HubHandle,
     stop: Arc<AtomicBool>,
-    thread: JoinHandle<Result<Status, DaemonError>>,
+    thread: JoinHandle<(Result<Status, DaemonError>, Vec<RecordSummary>)>,
 }
 
 /// An uploaded trajectory.
@@ -84,11 +113,19 @@ struct State_ {
     active: Option<(u64, f64)>,
     last_state: State,
     last_fault: bool,
+    recording: Option<Recording>,
+    /// The files of the recordings finished so far.
+    recorded: Vec<RecordSummary>,
 }
 
 impl Hub {
-    /// Starts the hub thread around `daemon`.
-    pub fn spawn(daemon: Daemon, config: HubConfig, mut watchdog: Option<Watchdog>) -> Self {
+    /// Starts the hub thread around `daemon`, recording into `recording` if given.
+    pub fn spawn(
+        daemon: Daemon,
+        config: HubConfig,
+        mut watchdog: Option<Watchdog>,
+        recording: Option<Recording>,
+    ) -> Self {
         let (calls_tx, mut calls) = mpsc::channel::<Call>(64);
         let (status_tx, status_rx) = watch::channel(Arc::new(Value::Null));
         let (records, _) = broadcast::channel(4096);
@@ -106,13 +143,23 @@ impl Hub {
                     active: None,
                     last_state: State::Waiting,
                     last_fault: false,
+                    recording,
+                    recorded: Vec::new(),
                 };
                 let mut last_publish = Instant::now();
                 while !flag.load(Ordering::Relaxed) {
+                    let mut recorder = hub.recording.as_mut().and_then(|r| r.recorder.as_mut());
                     hub.daemon.drain_records(|r| {
+                        if let Some(rec) = &mut recorder {
+                            rec.push(r);
+                        }
                         let _ = records.send(r);
                     });
                     let status = hub.daemon.status();
+                    if let Some(rec) = recorder {
+                        rec.submit();
+                        rec.status(&status);
+                    }
                     hub.log_changes(&status);
                     if let Some(w) = &mut watchdog
                         && let Err(e) = w.tick(status.iterations, Instant::now())
@@ -133,7 +180,16 @@ impl Hub {
                     }
                     std::thread::sleep(Duration::from_millis(1));
                 }
-                hub.daemon.shutdown().map(|(_, last)| last)
+                let last = hub.daemon.shutdown().map(|(_, last)| last);
+                if let (Ok(last), Some(r)) = (&last, hub.recording.as_mut())
+                    && let Some(rec) = r.recorder.take()
+                {
+                    match rec.finish(last) {
+                        Ok(summary) => hub.recorded.push(summary),
+                        Err(e) => tracing::error!("recording: {e}"),
+                    }
+                }
+                (last, hub.recorded)
             })
             .expect("spawning the hub thread");
         Self { handle, stop, thread }
@@ -149,13 +205,15 @@ impl Hub {
         self.thread.is_finished()
     }
 
-    /// Stops: the daemon blends out, asks for `friStop` and leaves; its last status.
+    /// Stops: the daemon blends out, asks for `friStop` and leaves; its last status and
+    /// the recordings written.
     ///
     /// # Errors
     /// [`DaemonError::Panicked`] if the RT or the hub thread panicked.
-    pub fn shutdown(self) -> Result<Status, DaemonError> {
+    pub fn shutdown(self) -> Result<(Status, Vec<RecordSummary>), DaemonError> {
         self.stop.store(true, Ordering::Relaxed);
-        self.thread.join().map_err(|_| DaemonError::Panicked)?
+        let (last, recorded) = self.thread.join().map_err(|_| DaemonError::Panicked)?;
+        Ok((last?, recorded))
     }
 }
 
@@ -182,10 +240,18 @@ impl State_ {
     fn log_changes(&mut self, status: &Status) {
         if status.state != self.last_state {
             match status.fault {
-                Some(fault) if !self.last_fault => tracing::error!(
-                    from = ?self.last_state, to = ?status.state, cycle = status.counters.cycles,
-                    "session fault: {fault}"
-                ),
+                Some(fault) if !self.last_fault => {
+                    tracing::error!(
+                        from = ?self.last_state, to = ?status.state,
+                        cycle = status.counters.cycles, "session fault: {fault}"
+                    );
+                    if let (Some(report), Some(rec)) = (
+                        self.daemon.fault_report(),
+                        self.recording.as_mut().and_then(|r| r.recorder.as_mut()),
+                    ) {
+                        rec.fault(report);
+                    }
+                }
                 _ => tracing::info!(
                     from = ?self.last_state, to = ?status.state, cycle = status.counters.cycles,
                     "session state"
@@ -205,21 +271,21 @@ impl State_ {
                 if state != State::Monitoring {
                     return Err(wrong_state("engage needs Monitoring; it is", state));
                 }
-                self.daemon.request(Request::Start).map_err(busy)?;
+                self.session_request(Request::Start)?;
                 Ok(json!({"state": state, "requested": "engage"}))
             }
             Method::Disengage => {
                 if !matches!(state, State::Starting | State::Engaging | State::Running) {
                     return Err(wrong_state("nothing to disengage", state));
                 }
-                self.daemon.request(Request::Stop).map_err(busy)?;
+                self.session_request(Request::Stop)?;
                 Ok(json!({"state": state, "requested": "disengage"}))
             }
             Method::Recover => {
                 if state != State::Faulted {
                     return Err(wrong_state("recover needs Faulted; it is", state));
                 }
-                self.daemon.request(Request::Recover).map_err(busy)?;
+                self.session_request(Request::Recover)?;
                 Ok(json!({"state": state, "requested": "recover"}))
             }
             Method::Upload(params) => self.upload(params),
@@ -275,11 +341,52 @@ impl State_ {
                 Ok(json!({"held": true}))
             }
             Method::SetGains(params) => self.set_gains(&params),
+            Method::Record(params) => self.record(params),
             Method::Subscribe(_) => Err(RpcError::new(
                 ErrorCode::InvalidRequest,
                 "subscriptions are served by the connection, not the hub",
             )),
         }
+    }
+
+    /// A session request to the RT thread, recorded.
+    fn session_request(&mut self, request: Request) -> Result<(), RpcError> {
+        self.daemon.request(request).map_err(busy)?;
+        if let Some(rec) = self.recording.as_mut().and_then(|r| r.recorder.as_mut()) {
+            rec.request(request);
+        }
+        Ok(())
+    }
+
+    fn record(&mut self, params: RecordParams) -> Result<Value, RpcError> {
+        let failed = |e: crate::record::RecordError| {
+            RpcError::new(ErrorCode::RecordingFailed, e.to_string())
+        };
+        let Some(recording) = self.recording.as_mut() else {
+            return Err(RpcError::new(
+                ErrorCode::RecordingFailed,
+                "this daemon was started without a recorder",
+            ));
+        };
+        let status = self.daemon.status();
+        let mut finished = Value::Null;
+        if let Some(rec) = recording.recorder.take() {
+            let summary = rec.finish(&status).map_err(failed)?;
+            finished = json!(summary.files);
+            self.recorded.push(summary);
+        }
+        if params.enabled {
+            if let Some(dir) = params.directory {
+                recording.config.directory = dir;
+            }
+            recording.recorder =
+                Some(Recorder::spawn(&recording.config, recording.info.clone()).map_err(failed)?);
+        }
+        Ok(json!({
+            "recording": params.enabled,
+            "directory": recording.config.directory,
+            "finished": finished,
+        }))
     }
 
     fn upload(&mut self, params: UploadParams) -> Result<Value, RpcError> {

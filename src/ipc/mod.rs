@@ -21,7 +21,7 @@ mod server;
 mod service;
 
 pub use client::{Client, ClientError};
-pub use hub::{Call, Hub, HubConfig, HubHandle};
+pub use hub::{Call, Hub, HubConfig, HubHandle, Recording};
 pub use server::{Server, ServerError, allowed};
 pub use service::Service;
 

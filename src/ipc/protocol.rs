@@ -36,6 +36,8 @@ pub enum ErrorCode {
     WrongState,
     /// The gains did not validate.
     InvalidGains,
+    /// The recorder could not start or finish (the message says why).
+    RecordingFailed,
     /// The real-time side did not take the request (a ring full, the loop gone).
     Busy,
     /// The peer's credentials are not allowed.
@@ -102,6 +104,19 @@ pub enum Method {
     Recover,
     /// Stream status snapshots or cycle records at `rate_hz`.
     Subscribe(SubscribeParams),
+    /// Turn the MCAP recording on (optionally into another directory) or off.
+    Record(RecordParams),
+}
+
+/// `record`'s parameters.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordParams {
+    /// On or off.
+    pub enabled: bool,
+    /// The directory of the new files (default: the configured one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub directory: Option<std::path::PathBuf>,
 }
 
 /// `upload`'s parameters: the trajectory as JSON (an object) or CSV text.
@@ -239,7 +254,7 @@ pub fn parse_request(line: &str) -> Result<Request, (Value, RpcError)> {
             format!("unknown field \"{other}\" (allowed: v, id, method, params)"),
         )));
     }
-    const METHODS: [&str; 10] = [
+    const METHODS: [&str; 11] = [
         "status",
         "engage",
         "disengage",
@@ -250,6 +265,7 @@ pub fn parse_request(line: &str) -> Result<Request, (Value, RpcError)> {
         "set_gains",
         "recover",
         "subscribe",
+        "record",
     ];
     if !METHODS.contains(&method.as_str()) {
         return Err(fail(RpcError::at(

@@ -2,10 +2,11 @@
 //! runtime (one worker thread) serving the socket.
 
 use super::SocketConfig;
-use super::hub::{Hub, HubHandle};
+use super::hub::{Hub, HubHandle, Recording};
 use super::protocol::{Method, RpcError};
 use super::server::{Server, ServerError};
 use crate::daemon::{Daemon, DaemonError, Status};
+use crate::record::RecordSummary;
 use crate::rt::Watchdog;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -23,7 +24,7 @@ pub struct Service {
 
 impl Service {
     /// Binds the socket of `config` and starts serving `daemon` through it; `watchdog`
-    /// is fed by the hub while the RT loop goes round.
+    /// is fed by the hub while the RT loop goes round; the cycles go into `recording`.
     ///
     /// # Errors
     /// The socket's [`ServerError`] (the daemon is shut down then), or the runtime's.
@@ -31,6 +32,7 @@ impl Service {
         daemon: Daemon,
         config: &SocketConfig,
         watchdog: Option<Watchdog>,
+        recording: Option<Recording>,
     ) -> Result<Self, ServerError> {
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
@@ -50,7 +52,7 @@ impl Service {
             }
         };
         let path = server.path().to_owned();
-        let hub = Hub::spawn(daemon, config.hub(), watchdog);
+        let hub = Hub::spawn(daemon, config.hub(), watchdog, recording);
         let (shutdown, stop) = watch::channel(false);
         let server = runtime.spawn(server.serve(hub.handle(), stop));
         Ok(Self { hub, runtime, shutdown, server, path })
@@ -81,11 +83,11 @@ impl Service {
     }
 
     /// Stops serving (the socket file is removed), then the daemon: blend out, `friStop`;
-    /// its last status.
+    /// its last status and the recordings written.
     ///
     /// # Errors
     /// [`DaemonError::Panicked`] if a thread panicked.
-    pub fn stop(self) -> Result<Status, DaemonError> {
+    pub fn stop(self) -> Result<(Status, Vec<RecordSummary>), DaemonError> {
         let _ = self.shutdown.send(true);
         let _ = self.runtime.block_on(self.server);
         let last = self.hub.shutdown();
