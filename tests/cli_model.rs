@@ -98,14 +98,58 @@ fn model_info_lists_joints_and_mass() {
     assert!(text.starts_with("kuka_lwr4plus: 7 moving joints, moving mass 17.2915 kg"), "{text}");
 }
 
-/// `lwrd demo` end to end (the simulated KRC in lockstep, a 3 s motion): it engages,
-/// tracks, stops and prints its summary.
+/// `lwrd demo` end to end (the simulated KRC in lockstep, a 3 s motion uploaded through
+/// the control socket): it engages, tracks, stops and prints its summary; its MCAP file
+/// reads back with the `mcap` crate with every channel, one joint-state message per cycle,
+/// and every message valid against its channel's schema; its plots are written.
 #[test]
 fn demo_runs_the_whole_system() {
-    let out = lwrd(&["demo", "--lockstep", "--duration", "3"]);
+    let dir = std::env::temp_dir().join(format!("lwrd-demo-test-{}", std::process::id()));
+    let out = lwrd(&["demo", "--lockstep", "--duration", "3", "--out", dir.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{}\n{}", text, String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("uploaded config/trajectory-exp1.json as trajectory 1"), "{text}");
     assert!(text.contains("max error, level 1 (tcp translation [m]): "), "{text}");
     assert!(text.contains("0 missed (longest run 0), decode errors 0, faults None"), "{text}");
     assert!(text.contains("packet-in to packet-out latency: p50 "), "{text}");
+    let cycles: usize = text
+        .split("daemon: ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .expect("the cycle count");
+    let file = dir.join("demo-0000.mcap");
+    assert!(text.contains(&format!("recorded {}", file.display())), "{text}");
+    for png in ["errors", "energies", "torques", "latency"] {
+        let path = dir.join("demo-0000").join(format!("{png}.png"));
+        assert!(std::fs::metadata(&path).is_ok_and(|m| m.len() > 1000), "{}", path.display());
+    }
+    let bytes = std::fs::read(&file).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished file");
+    let mut validators = std::collections::BTreeMap::new();
+    for channel in summary.channels.values() {
+        let schema = channel.schema.as_ref().expect("a schema");
+        assert_eq!(
+            (channel.message_encoding.as_str(), schema.encoding.as_str()),
+            ("json", "jsonschema")
+        );
+        let schema: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        validators.insert(channel.topic.clone(), jsonschema::validator_for(&schema).unwrap());
+    }
+    let topics: Vec<&str> = validators.keys().map(String::as_str).collect();
+    assert_eq!(topics, ["/fri", "/joint_state", "/session/events", "/status", "/task", "/timing"]);
+    let mut counts = std::collections::BTreeMap::<String, usize>::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let json: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let v = &validators[&m.channel.topic];
+        assert!(v.is_valid(&json), "{}: {json}", m.channel.topic);
+        *counts.entry(m.channel.topic.clone()).or_default() += 1;
+    }
+    for topic in ["/joint_state", "/task", "/fri", "/timing"] {
+        assert_eq!(counts[topic], cycles, "{topic}: {counts:?}");
+    }
+    assert!(counts["/session/events"] >= 4, "{counts:?}"); // engage, states, disengage
+    assert!(counts["/status"] >= 2, "{counts:?}");
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -233,11 +233,29 @@ impl Daemon {
     ///
     /// # Errors
     /// [`DaemonError::Panicked`] if the RT thread panicked.
-    pub fn shutdown(mut self) -> Result<(Exit, Status), DaemonError> {
+    pub fn shutdown(self) -> Result<(Exit, Status), DaemonError> {
+        self.shutdown_draining(|_| {})
+    }
+
+    /// As [`shutdown`](Self::shutdown), handing every cycle record of the way out (and
+    /// those still waiting) to `records`.
+    ///
+    /// # Errors
+    /// [`DaemonError::Panicked`] if the RT thread panicked.
+    pub fn shutdown_draining(
+        mut self,
+        mut records: impl FnMut(CycleRecord),
+    ) -> Result<(Exit, Status), DaemonError> {
         while self.host.push_command(LoopCommand::Shutdown).is_err() {
+            self.host.drain_records(&mut records);
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        while !self.thread.is_finished() {
+            self.host.drain_records(&mut records);
             std::thread::sleep(Duration::from_millis(1));
         }
         let exit = self.thread.join().map_err(|_| DaemonError::Panicked)?;
+        self.host.drain_records(&mut records);
         self.host.drop_returned();
         Ok((exit, *self.host.status()))
     }

@@ -180,7 +180,15 @@ impl Hub {
                     }
                     std::thread::sleep(Duration::from_millis(1));
                 }
-                let last = hub.daemon.shutdown().map(|(_, last)| last);
+                let mut recorder = hub.recording.as_mut().and_then(|r| r.recorder.as_mut());
+                let last = hub
+                    .daemon
+                    .shutdown_draining(|r| {
+                        if let Some(rec) = &mut recorder {
+                            rec.push(r);
+                        }
+                    })
+                    .map(|(_, last)| last);
                 if let (Ok(last), Some(r)) = (&last, hub.recording.as_mut())
                     && let Some(rec) = r.recorder.take()
                 {
