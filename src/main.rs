@@ -587,12 +587,18 @@ enum CtlAction {
 fn ctl(args: CtlArgs) -> Result<()> {
     use lwrd::ipc::{Client, ctl};
     use serde_json::json;
+    // --socket; else the configuration's; else the service's (/run/lwrd) if it is there.
     let path = match args.socket {
         Some(p) => p,
-        None if args.config.exists() => {
-            lwrd::daemon::DaemonConfig::load(&args.config)?.socket.path()
+        None => {
+            let configured = if args.config.exists() {
+                lwrd::daemon::DaemonConfig::load(&args.config)?.socket.path()
+            } else {
+                lwrd::ipc::SocketConfig::default().path()
+            };
+            let service = PathBuf::from("/run/lwrd/lwrd.sock");
+            if !configured.exists() && service.exists() { service } else { configured }
         }
-        None => lwrd::ipc::SocketConfig::default().path(),
     };
     let mut client = Client::connect(&path)?;
     let gain = |v: Option<Vec<f64>>| match v {

@@ -81,3 +81,15 @@ fn bad_values_are_refused_with_their_key() {
     let err = build("hierarchy", "[controller]\nhierarchy = \"nothing.toml\"\n").unwrap_err();
     assert!(err.starts_with("hierarchy = "), "{err}");
 }
+
+#[test]
+fn an_unknown_section_is_refused_by_name() {
+    let dir = std::env::temp_dir().join(format!("lwrd-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, "[controller]\nhierarchy = \"x.toml\"\n[safty]\nmax_missed = 3\n")
+        .unwrap();
+    let e = lwrd::daemon::DaemonConfig::load(&path).unwrap_err().to_string();
+    assert!(e.contains("unknown section [safty]") && e.contains("safety"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

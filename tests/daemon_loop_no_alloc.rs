@@ -10,9 +10,8 @@ mod common;
 
 use common::repo_path;
 use common::udp::{LONG, SimKrc, daemon_config};
-use lwrd::daemon::{CycleRecord, LoopCommand, N, Status};
+use lwrd::daemon::{CycleRecord, LoopCommand, ScheduledPlan, Status};
 use lwrd::rt::{FriSocket, HostEnd};
-use lwrd::trajectory::Plan;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -53,7 +52,7 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static ALLOCATOR: Counting = Counting;
 
-type Host = HostEnd<LoopCommand, Status, CycleRecord, Plan<N>>;
+type Host = HostEnd<LoopCommand, Status, CycleRecord, ScheduledPlan>;
 
 fn wait(host: &mut Host, what: &str, done: impl Fn(&Status) -> bool) -> Status {
     let start = Instant::now();
@@ -105,7 +104,8 @@ fn ten_thousand_cycles_of_the_loop_allocate_nothing() {
     let plan = probe.plan_file(&repo_path("config/trajectory-exp1.json")).unwrap().0;
     drop(probe);
     let held = *host.status();
-    host.send_payload(Box::new(plan.begin(&held.desired).unwrap())).unwrap();
+    let plan = plan.begin(&held.desired).unwrap();
+    host.send_payload(Box::new(ScheduledPlan { plan, after: None })).unwrap();
     let warm =
         wait(&mut host, "the motion under way", |s| s.trajectory_time.is_some_and(|t| t > 0.5));
     COUNTING.store(true, Ordering::SeqCst);

@@ -22,11 +22,12 @@ fn config(dir: &std::path::Path, port: u16) -> std::path::PathBuf {
     let config_dir = repo_path("config");
     let text = text
         .replace("\"hierarchy-lwr.toml\"", &format!("{:?}", config_dir.join("hierarchy-lwr.toml")))
-        .replace("\"../models/", &format!("\"{}/", repo_path("models").display()));
+        .replace("\"../models/", &format!("\"{}/", repo_path("models").display()))
+        .replace("# path = \"/run/lwrd/lwrd.sock\"", &format!("path = {:?}", dir.join("lwrd.sock")))
+        .replace("directory = \"recordings\"", &format!("directory = {:?}", dir.join("rec")));
     let text = format!(
-        "{text}\n[rt]\nrequire_rt = false\nlock_memory = false\n\n[fri]\nbind = \"127.0.0.1:{port}\"\nreceive_timeout_ms = 50\n\n\
-         [socket]\npath = {:?}\n",
-        dir.join("lwrd.sock")
+        "{text}\n[rt]\nrequire_rt = false\nlock_memory = false\n\n\
+         [fri]\nbind = \"127.0.0.1:{port}\"\nreceive_timeout_ms = 50\n"
     );
     let path = dir.join("lwrd.toml");
     std::fs::write(&path, text).unwrap();
@@ -79,7 +80,11 @@ fn ready_watchdog_and_sigterm_stop() {
     // READY=1 before any robot is there; the loop goes round on its receive timeouts, so
     // the watchdog is fed while waiting for the robot.
     let first = messages(&notify, Duration::from_millis(1500));
-    assert!(first.iter().any(|m| m.contains("READY=1")), "{first:?}");
+    assert!(
+        first.iter().any(|m| m.contains("READY=1")),
+        "{first:?}; log {:?}",
+        lines.try_iter().collect::<Vec<_>>()
+    );
     let pings = first.iter().filter(|m| m.contains("WATCHDOG=1")).count();
     assert!(pings >= 5, "watchdog pings while waiting for the robot: {first:?}");
 
@@ -136,6 +141,7 @@ fn ready_watchdog_and_sigterm_stop() {
     assert!(last.iter().any(|m| m.contains("STOPPING=1")), "{last:?}");
     assert!(log.iter().any(|l| l.contains("stopped after") && l.contains("Monitoring")), "{log:?}");
     assert!(!dir.join("lwrd.sock").exists(), "the socket file is removed at exit");
+    assert!(dir.join("rec/lwrd-0000.mcap").exists(), "the run was recorded");
     let summary = krc.stop();
     assert_eq!(summary.state, lwrd::fri_protocol::FriState::Monitor, "friStop: {summary:?}");
     assert_eq!(summary.krc.checks, [0; 10], "{summary:?}");

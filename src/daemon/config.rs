@@ -253,28 +253,33 @@ fn value(key: &str, v: impl std::fmt::Debug, reason: &str) -> ConfigError {
 }
 
 impl DaemonConfig {
-    /// Reads `path` (other tables than these are ignored here).
+    /// Reads `path`.
     ///
     /// # Errors
-    /// [`ConfigError::File`] with the parser's message.
+    /// [`ConfigError::File`] with the parser's message, or naming a section this file does
+    /// not have (a misspelt `[safty]` is an error, not ignored).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let file = |message: String| ConfigError::File { path: path.to_owned(), message };
         let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
         let mut table: toml::Table =
             toml::from_str(&text).map_err(|e| file(e.message().to_owned()))?;
-        table.retain(|k, _| {
-            matches!(
-                k,
-                "controller"
-                    | "model"
-                    | "session"
-                    | "safety"
-                    | "rt"
-                    | "fri"
-                    | "trajectory"
-                    | "socket"
-            )
-        });
+        const SECTIONS: [&str; 9] = [
+            "controller",
+            "model",
+            "session",
+            "safety",
+            "rt",
+            "fri",
+            "trajectory",
+            "socket",
+            "record",
+        ];
+        if let Some(unknown) = table.keys().find(|k| !SECTIONS.contains(&k.as_str())) {
+            return Err(file(format!(
+                "unknown section [{unknown}] (known: {})",
+                SECTIONS.join(", ")
+            )));
+        }
         let mut config: Self = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| file(e.message().to_owned()))?;

@@ -95,6 +95,8 @@ pub struct Status {
     pub trajectory_time: Option<f64>,
     /// The desired values of the last cycle (where a new trajectory must begin).
     pub desired: Desired<N>,
+    /// How fast the trajectory's time runs: 1, less while it is being stopped.
+    pub trajectory_rate: f64,
     /// Iterations of the loop: measurements, rejected datagrams and receive timeouts alike
     /// (what the systemd watchdog feeds on: it advances while the loop is alive, robot or
     /// not).
@@ -127,6 +129,7 @@ impl Status {
             records_dropped: 0,
             trajectory_time: None,
             desired: Desired::default(),
+            trajectory_rate: 1.0,
             iterations: 0,
             running: true,
         }
@@ -304,7 +307,17 @@ impl CycleRecord {
 pub const SHUTDOWN_SILENCE: Duration = Duration::from_millis(200);
 
 /// The RT end of the loop's channels.
-pub type LoopEnd = RtEnd<LoopCommand, Status, CycleRecord, Plan<N>>;
+pub type LoopEnd = RtEnd<LoopCommand, Status, CycleRecord, ScheduledPlan>;
+
+/// A plan for the RT thread and when it takes over.
+#[derive(Debug, Clone)]
+pub struct ScheduledPlan {
+    /// The plan, begun where the desired values will be at the switch.
+    pub plan: Plan<N>,
+    /// Take over once the running trajectory's time reaches this [s] (it was planned from
+    /// that trajectory's values then, so the switch is C² continuous); `None`: at once.
+    pub after: Option<f64>,
+}
 
 /// Why the loop ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -350,7 +363,13 @@ pub fn run(
                 LoopCommand::Shutdown => shutdown = true,
             }
         }
-        if end.poll_payload() == PayloadPoll::Swapped {
+        let now = session.trajectory_time();
+        let half = 0.5 * session.period();
+        let due = |p: &ScheduledPlan| match (p.after, now) {
+            (Some(after), Some(t)) => t + half >= after,
+            _ => true,
+        };
+        if end.poll_payload_when(due) == PayloadPoll::Swapped {
             session.start_trajectory();
         }
         if shutdown {
@@ -374,7 +393,9 @@ pub fn run(
                 let time = (received.at - start).as_secs_f64();
                 match MsrDatagram::decode(&buf[..received.len]) {
                     Ok(msr) => {
-                        let Some(cmd) = session.on_measurement(&msr, end.payload()) else {
+                        let Some(cmd) =
+                            session.on_measurement(&msr, end.payload().map(|p| &p.plan))
+                        else {
                             continue;
                         };
                         cmd.encode(&mut out);
@@ -443,6 +464,7 @@ pub fn run(
         status.records_dropped = end.records_dropped();
         status.trajectory_time = session.trajectory_time();
         status.desired = *session.desired();
+        status.trajectory_rate = session.trajectory_rate();
         status.iterations += 1;
         end.publish_status(&status);
     };

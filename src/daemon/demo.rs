@@ -201,7 +201,8 @@ pub fn run(config_path: &Path, start: bool) -> Result<()> {
     for warning in &report.warnings {
         tracing::warn!("{warning}");
     }
-    let recording = if config.record.enabled {
+    // A recorder even when [record] is off, so that the socket's `record` can turn it on.
+    let recording = {
         let mut record = config.record.clone();
         // Under systemd, a relative directory lives in StateDirectory= (/var/lib/lwrd).
         if let Some(state) =
@@ -211,10 +212,10 @@ pub fn run(config_path: &Path, start: bool) -> Result<()> {
                 std::path::PathBuf::from(state.to_string_lossy().split(':').next().unwrap_or(""));
             record.directory = state.join(&record.directory);
         }
-        tracing::info!(directory = %record.directory.display(), "recording");
+        if record.enabled {
+            tracing::info!(directory = %record.directory.display(), "recording");
+        }
         Some(Recording::new(record, RecordingInfo::from_daemon_config(config_path)?)?)
-    } else {
-        None
     };
     let service = Service::start(daemon, &config.socket, Watchdog::from_env(), recording)?;
     tracing::info!(socket = %service.socket_path().display(), "control socket up");

@@ -3,7 +3,9 @@
 //! channels (requests and trajectories in, status and cycle records out).
 
 use super::config::{ConfigError, DaemonConfig};
-use super::cycle::{self, CycleRecord, Exit, FaultOutput, FaultReport, LoopCommand, Status};
+use super::cycle::{
+    self, CycleRecord, Exit, FaultOutput, FaultReport, LoopCommand, ScheduledPlan, Status,
+};
 use super::session::{N, Request, State};
 use crate::control::{Gains, Hierarchy};
 use crate::model::Model;
@@ -12,6 +14,10 @@ use crate::trajectory::{Plan, Summary, TrajectoryError, TrajectoryLimits, Upload
 use std::net::SocketAddr;
 use std::path::Path;
 use std::time::{Duration, Instant};
+
+/// How far ahead on a running trajectory's time a new one takes over [s]: longer than
+/// planning the new one and handing it over take.
+pub const SWITCH_LEAD: f64 = 0.05;
 
 /// What can go wrong starting or driving a daemon.
 #[derive(Debug, thiserror::Error)]
@@ -55,7 +61,9 @@ pub enum DaemonError {
 /// A running daemon (the non-RT side's handle).
 #[derive(Debug)]
 pub struct Daemon {
-    host: HostEnd<LoopCommand, Status, CycleRecord, Plan<N>>,
+    host: HostEnd<LoopCommand, Status, CycleRecord, ScheduledPlan>,
+    /// The plan handed to the RT thread last, as it runs it.
+    running: Option<Plan<N>>,
     thread: RtThread<Exit>,
     faults: FaultOutput,
     local: SocketAddr,
@@ -81,7 +89,16 @@ impl Daemon {
         let thread = rt::spawn("lwrd-rt", &config.rt, move || {
             cycle::run(socket, session, end, fault_in, rt_model)
         })?;
-        Ok(Self { host, thread, faults, local, model, hierarchy, limits: config.trajectory })
+        Ok(Self {
+            host,
+            running: None,
+            thread,
+            faults,
+            local,
+            model,
+            hierarchy,
+            limits: config.trajectory,
+        })
     }
 
     /// The FRI socket's local address (the port the robot sends to).
@@ -108,9 +125,12 @@ impl Daemon {
     ///
     /// # Errors
     /// [`DaemonError::Busy`] if the payload ring is full.
-    pub fn start_plan(&mut self, plan: Box<Plan<N>>) -> Result<(), DaemonError> {
+    pub fn start_plan(&mut self, plan: Box<ScheduledPlan>) -> Result<(), DaemonError> {
         self.host.drop_returned();
-        self.host.send_payload(plan).map_err(|_| DaemonError::Busy)
+        let running = plan.plan.clone();
+        self.host.send_payload(plan).map_err(|_| DaemonError::Busy)?;
+        self.running = Some(running);
+        Ok(())
     }
 
     /// Validates `upload` against this daemon's hierarchy, model and trajectory limits.
@@ -142,12 +162,21 @@ impl Daemon {
     /// [`DaemonError::Trajectory`] when the start is too far (or the approach too fast);
     /// [`DaemonError::Busy`] if the payload ring is full.
     pub fn start(&mut self, plan: &Plan<N>, blend: Option<f64>) -> Result<(), DaemonError> {
-        let current = self.status().desired;
-        let plan = match blend {
-            Some(seconds) => plan.with_approach(&current, seconds)?.0,
-            None => plan.begin(&current)?,
+        let status = self.status();
+        // While a trajectory runs, the switch is scheduled SWITCH_LEAD ahead on its time,
+        // from its values then (position, velocity, acceleration): C² continuous.
+        let (from, after) = match (&self.running, status.trajectory_time) {
+            (Some(old), Some(t)) if status.trajectory_rate == 1.0 => {
+                let at = t + SWITCH_LEAD;
+                (old.at(at), Some(at))
+            }
+            _ => (status.desired, None),
         };
-        self.start_plan(Box::new(plan))
+        let plan = match blend {
+            Some(seconds) => plan.with_approach(&from, seconds)?.0,
+            None => plan.begin(&from)?,
+        };
+        self.start_plan(Box::new(ScheduledPlan { plan, after }))
     }
 
     /// The trajectory limits of the configuration.
@@ -180,6 +209,9 @@ impl Daemon {
     /// # Errors
     /// [`DaemonError::Busy`] if the command ring is full.
     pub fn command(&mut self, command: LoopCommand) -> Result<(), DaemonError> {
+        if command == LoopCommand::Hold {
+            self.running = None;
+        }
         self.host.push_command(command).map_err(|_| DaemonError::Busy)
     }
 

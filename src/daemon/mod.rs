@@ -12,10 +12,10 @@ mod session;
 pub use config::{ConfigError, ControllerSection, DaemonConfig, SafetySection, SessionSection};
 pub use cycle::{
     CycleRecord, Evidence, Exit, FAULT_EVIDENCE, FaultInput, FaultOutput, FaultReport, LoopCommand,
-    LoopEnd, ModelCheck, SHUTDOWN_SILENCE, Status, fault_channel, run,
+    LoopEnd, ModelCheck, SHUTDOWN_SILENCE, ScheduledPlan, Status, fault_channel, run,
 };
 pub use demo::{LoopBench, bench_loop, demo, run as run_daemon};
-pub use host::{Daemon, DaemonError};
+pub use host::{Daemon, DaemonError, SWITCH_LEAD};
 
 pub use session::{
     Counters, Fault, GravityCompensation, N, REORDER_WINDOW, Request, Session, SessionConfig,

@@ -415,6 +415,11 @@ impl Session {
         self.desired.ddx = SVector::zeros();
     }
 
+    /// How fast the trajectory's time runs (1; less while stopping).
+    pub fn trajectory_rate(&self) -> f64 {
+        self.tracking.as_ref().map_or(1.0, |t| t.rate)
+    }
+
     /// Whether a trajectory is being followed, and its time [s].
     pub fn trajectory_time(&self) -> Option<f64> {
         self.tracking.as_ref().map(|t| if t.time.is_nan() { 0.0 } else { t.time })

@@ -236,7 +236,8 @@ fn busy(e: DaemonError) -> RpcError {
 fn trajectory_error(e: &TrajectoryError, prefix: &str) -> RpcError {
     RpcError {
         code: ErrorCode::InvalidTrajectory,
-        message: e.to_string(),
+        // The trajectory module's own code first (`invalid_time: …`), for scripts.
+        message: format!("{}: {e}", e.code()),
         field: Some(match e.field() {
             Some(f) => format!("{prefix}.{f}"),
             None => prefix.to_owned(),
@@ -399,6 +400,7 @@ impl State_ {
 
     fn upload(&mut self, params: UploadParams) -> Result<Value, RpcError> {
         let limits = self.daemon.trajectory_limits();
+        let prefix = if params.csv.is_some() { "params.csv" } else { "params.trajectory" };
         let upload = match (params.trajectory, params.csv) {
             (Some(doc), None) => Upload::from_json(&doc.to_string(), limits)
                 .map_err(|e| trajectory_error(&e, "params.trajectory"))?,
@@ -414,7 +416,7 @@ impl State_ {
             }
         };
         let (plan, summary) =
-            self.daemon.plan(&upload).map_err(|e| trajectory_error(&e, "params.trajectory"))?;
+            self.daemon.plan(&upload).map_err(|e| trajectory_error(&e, prefix))?;
         let id = self.next_id;
         self.next_id += 1;
         while self.uploads.len() >= self.config.max_uploads {

@@ -11,16 +11,17 @@ use super::protocol::{
     ErrorCode, Method, RpcError, Stream, SubscribeParams, error_line, event_line, ok_line,
     parse_request,
 };
-use futures_util::{SinkExt, StreamExt};
+use futures_util::SinkExt;
 use serde_json::{Value, json};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
+use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::net::{UnixListener, UnixStream};
 use tokio::sync::{broadcast, mpsc, watch};
-use tokio_util::codec::{FramedRead, FramedWrite, LinesCodec, LinesCodecError};
+use tokio_util::codec::{FramedWrite, LinesCodec};
 
 /// What can go wrong setting the socket up.
 #[derive(Debug, thiserror::Error)]
@@ -163,13 +164,24 @@ async fn serve_client(stream: UnixStream, hub: HubHandle, config: &SocketConfig,
             let _ = out.send(refuse(e)).await;
         }
         Ok(c) if allowed(config, c.uid(), c.gid()) => {
-            let mut lines =
-                FramedRead::new(read, LinesCodec::new_with_max_length(config.max_line_bytes));
+            let mut lines = LineReader::new(read, config.max_line_bytes);
             let mut subscriptions = Vec::new();
             while let Some(line) = lines.next().await {
                 let line = match line {
-                    Ok(line) => line,
-                    Err(LinesCodecError::MaxLineLengthExceeded) => {
+                    Line::Complete(bytes) => match String::from_utf8(bytes) {
+                        Ok(line) => line,
+                        Err(e) => {
+                            let e = RpcError::new(
+                                ErrorCode::InvalidRequest,
+                                format!("a request line is UTF-8 JSON; {e}"),
+                            );
+                            if out.send(refuse(e)).await.is_err() {
+                                break;
+                            }
+                            continue;
+                        }
+                    },
+                    Line::TooLong => {
                         let e = RpcError::new(
                             ErrorCode::LineTooLong,
                             format!(
@@ -183,7 +195,6 @@ async fn serve_client(stream: UnixStream, hub: HubHandle, config: &SocketConfig,
                         }
                         continue;
                     }
-                    Err(LinesCodecError::Io(_)) => break,
                 };
                 if line.trim().is_empty() {
                     continue;
@@ -235,6 +246,57 @@ async fn serve_client(stream: UnixStream, hub: HubHandle, config: &SocketConfig,
     }
     drop(out);
     let _ = writer.await;
+}
+
+/// A line read, or one that was too long (and skipped up to its newline).
+enum Line {
+    Complete(Vec<u8>),
+    TooLong,
+}
+
+/// Reads newline-terminated lines of at most `max` bytes; a longer line is dropped as it
+/// arrives (never held whole) and reported once its newline comes.
+struct LineReader<R> {
+    reader: BufReader<R>,
+    max: usize,
+    line: Vec<u8>,
+}
+
+impl<R: tokio::io::AsyncRead + Unpin> LineReader<R> {
+    fn new(read: R, max: usize) -> Self {
+        Self { reader: BufReader::new(read), max, line: Vec::new() }
+    }
+
+    /// The next line; `None` at the end of the stream or on an error.
+    async fn next(&mut self) -> Option<Line> {
+        let mut too_long = false;
+        loop {
+            let buf = self.reader.fill_buf().await.ok()?;
+            if buf.is_empty() {
+                return None; // closed (a partial last line is dropped)
+            }
+            let (chunk, end) = match buf.iter().position(|b| *b == b'\n') {
+                Some(i) => (&buf[..i], Some(i + 1)),
+                None => (buf, None),
+            };
+            if !too_long && self.line.len() + chunk.len() > self.max {
+                too_long = true;
+                self.line.clear();
+            }
+            if !too_long {
+                self.line.extend_from_slice(chunk);
+            }
+            let used = end.unwrap_or(buf.len());
+            self.reader.consume(used);
+            if end.is_some() {
+                return Some(if too_long {
+                    Line::TooLong
+                } else {
+                    Line::Complete(std::mem::take(&mut self.line))
+                });
+            }
+        }
+    }
 }
 
 /// Starts streaming what `params` asks for into `out`.

@@ -220,8 +220,20 @@ impl<Cmd: Copy, Status: Copy + Send, Record: Copy, Payload> RtEnd<Cmd, Status, R
     ///
     /// Wait-free, no allocation, no deallocation.
     pub fn poll_payload(&mut self) -> PayloadPoll {
-        if self.payloads.is_empty() {
-            return PayloadPoll::Unchanged;
+        self.poll_payload_when(|_| true)
+    }
+
+    /// As [`poll_payload`](Self::poll_payload), but only once `ready` says the payload
+    /// waiting may take over (e.g. at the cycle it is scheduled for); until then it waits.
+    ///
+    /// # Real-time
+    ///
+    /// Wait-free, no allocation, no deallocation (`ready` permitting).
+    pub fn poll_payload_when(&mut self, ready: impl FnOnce(&Payload) -> bool) -> PayloadPoll {
+        match self.payloads.peek() {
+            Err(_) => return PayloadPoll::Unchanged,
+            Ok(next) if !ready(next) => return PayloadPoll::Unchanged,
+            Ok(_) => {}
         }
         if self.active.is_some() && self.returns.is_full() {
             return PayloadPoll::Deferred;
