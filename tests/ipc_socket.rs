@@ -370,6 +370,26 @@ fn the_socket_file_and_the_credentials_rule() {
     if own != 4321 {
         assert!(!allowed(&config, 4321, 78), "anyone else is refused");
     }
+    // Over the wire: another user, let through the file mode on purpose, is refused by
+    // SO_PEERCRED (needs root to become someone else, and setpriv).
+    let setpriv = std::path::Path::new("/usr/bin/setpriv");
+    if own == 0 && setpriv.exists() {
+        std::fs::set_permissions(&rig.dir, std::fs::Permissions::from_mode(0o755)).unwrap();
+        std::fs::set_permissions(rig.path(), std::fs::Permissions::from_mode(0o666)).unwrap();
+        let out = std::process::Command::new(setpriv)
+            .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+            .arg(env!("CARGO_BIN_EXE_lwrd"))
+            .args(["ctl", "--socket"])
+            .arg(rig.path())
+            .arg("status")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "uid 65534 was let in");
+        assert!(err.contains("PermissionDenied") && err.contains("uid 65534"), "{err}");
+    } else {
+        eprintln!("skipped the SO_PEERCRED refusal over the wire: not root or no setpriv");
+    }
     // A second daemon on the same path is refused, naming it.
     let again = SocketConfig { path: Some(rig.path()), ..Default::default() };
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();

@@ -261,8 +261,7 @@ impl DaemonConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let file = |message: String| ConfigError::File { path: path.to_owned(), message };
         let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
-        let table: toml::Table =
-            toml::from_str(&text).map_err(|e| file(e.message().to_owned()))?;
+        let table: toml::Table = toml::from_str(&text).map_err(|e| file(e.message().to_owned()))?;
         const SECTIONS: [&str; 9] = [
             "controller",
             "model",

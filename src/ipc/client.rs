@@ -88,7 +88,15 @@ impl Client {
     /// # Errors
     /// [`ClientError::Rpc`] with the daemon's error; I/O and protocol errors.
     pub fn call(&mut self, method: &str, params: Option<Value>) -> Result<Value, ClientError> {
-        let id = self.send(method, params)?;
+        let id = match self.send(method, params) {
+            Ok(id) => id,
+            // The daemon may have refused the connection (and closed it) before the request
+            // went out: its reason is waiting to be read.
+            Err(e) => match self.next_message() {
+                Ok(m) if m["ok"] == json!(false) => return Err(rpc_error(&m)),
+                _ => return Err(e),
+            },
+        };
         loop {
             let message = self.next_message()?;
             if message.get("event").is_some() {
