@@ -545,7 +545,7 @@ fn judge_loop(bench: Result<LoopBench, Box<dyn std::error::Error>>, require_rt: 
         Err(e)
             if matches!(
                 e.downcast_ref::<DaemonError>(),
-                Some(DaemonError::Timeout { fault: Some(_), .. })
+                Some(DaemonError::Timeout { fault: Some(_), .. } | DaemonError::Faulted { .. })
             ) =>
         {
             let reason = format!("faulted before the hold began, no figures: {e}");

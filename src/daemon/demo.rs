@@ -10,7 +10,7 @@
 //!   SIGTERM → blend out, `friStop`, exit 0.
 //! - [`bench_loop`]: `lwrd bench loop`, the loop's timing against the simulated KRC.
 
-use super::{Daemon, DaemonConfig, Request, State, Status};
+use super::{Daemon, DaemonConfig, DaemonError, Request, State, Status};
 use crate::ipc::protocol::Method;
 use crate::ipc::{Client, Recording, Service, ctl};
 use crate::record::RecordingInfo;
@@ -247,9 +247,18 @@ pub fn run(config_path: &Path, start: bool) -> Result<()> {
     Ok(())
 }
 
-/// Waits (up to a minute) until the session is in `state`.
+/// Waits (up to a minute) until the session is in `state`; a fault ends the wait at once.
 fn wait_state(daemon: &mut Daemon, what: &'static str, state: State) -> Result<Status> {
-    Ok(daemon.wait_for(what, Duration::from_secs(60), |_| {}, |s| s.state == state)?)
+    let s = daemon.wait_for(
+        what,
+        Duration::from_secs(60),
+        |_| {},
+        |s| s.state == state || s.fault.is_some(),
+    )?;
+    match s.fault {
+        Some(fault) if s.state != state => Err(DaemonError::Faulted { what, fault }.into()),
+        _ => Ok(s),
+    }
 }
 
 /// The loop's timing figures, as `lwrd bench loop` prints them.

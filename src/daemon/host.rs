@@ -53,6 +53,14 @@ pub enum DaemonError {
     /// A trajectory that does not fit the current pose.
     #[error("trajectory: {0}")]
     Trajectory(#[from] TrajectoryError),
+    /// A fault ended a wait for a state.
+    #[error("a fault while waiting for {what}: {fault}")]
+    Faulted {
+        /// What was awaited.
+        what: &'static str,
+        /// The fault.
+        fault: super::Fault,
+    },
     /// The RT thread panicked.
     #[error("the real-time thread panicked")]
     Panicked,

@@ -128,7 +128,10 @@ pub enum Fault {
         allowed: u32,
     },
     /// The KRC left CMD (or cut the drives) while we were commanding.
-    #[error("the KRC left command mode (state {state:?}, power {power:#x}, KRL error code {code})")]
+    #[error(
+        "the KRC left command mode (state {state:?}, power {power:#x}, {})",
+        krl_code(*code)
+    )]
     KrcLeftCommand {
         /// The interface state it reported.
         state: FriState,
@@ -167,6 +170,15 @@ struct GainRamp {
     start: f64,
     /// Length [s].
     duration: f64,
+}
+
+/// The KRL program's code in words: its own checks (quality, strategy) report one; the
+/// KRC's internal checks only show on the KCP.
+fn krl_code(code: i32) -> String {
+    match code {
+        0 => "no KRL error code: see the KCP's message window for the KRC's reason".into(),
+        c => format!("KRL error code {c}"),
+    }
 }
 
 /// What the non-RT side asks of the session.
