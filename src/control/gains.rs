@@ -176,7 +176,10 @@ mod tests {
         let before = h.clone();
         let g = h.gains();
         h.set_gains(&g);
-        assert_eq!(h.gains(), g);
+        let again = h.gains();
+        assert_eq!(again.stiffness, g.stiffness);
+        // NaN marks the constant-damping level: compare bit for bit.
+        assert_eq!(again.damping_ratio.map(f64::to_bits), g.damping_ratio.map(f64::to_bits));
         assert_eq!(h.stiffness(), before.stiffness());
         for (a, b) in h.levels().iter().zip(before.levels()) {
             if let (
