@@ -290,7 +290,9 @@ fn many_clients_beside_a_subscriber_that_never_reads() {
 
 #[test]
 fn switching_trajectories_while_running_does_not_jump_the_torque() {
-    let rig = Rig::new("switch", |_| {});
+    // In lockstep the robot's time runs about ten times faster than the wall clock, so the
+    // 50 ms lead of real time is a few ms of planning here: give it 0.5 s of robot time.
+    let rig = Rig::new("switch", |c| c.socket.switch_lead = 0.5);
     let mut c = rig.client();
     wait_state(&mut c, "Monitoring");
     c.call("engage", None).unwrap();
@@ -330,6 +332,7 @@ fn switching_trajectories_while_running_does_not_jump_the_torque() {
     .unwrap();
     let s = c.call("status", None).unwrap();
     assert!(s["fault"].is_null(), "{s}");
+    assert_eq!(s["errors"]["late_switches"], 0, "{s}");
     // Consecutive commands never jump: the largest step over the switch and around it.
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let records = collector.join().unwrap();

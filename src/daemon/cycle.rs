@@ -97,6 +97,9 @@ pub struct Status {
     pub desired: Desired<N>,
     /// How fast the trajectory's time runs: 1, less while it is being stopped.
     pub trajectory_rate: f64,
+    /// Trajectory switches whose plan arrived after the time it was planned for (then the
+    /// desired values jump; raise `socket.switch_lead`).
+    pub late_switches: u64,
     /// Iterations of the loop: measurements, rejected datagrams and receive timeouts alike
     /// (what the systemd watchdog feeds on: it advances while the loop is alive, robot or
     /// not).
@@ -130,6 +133,7 @@ impl Status {
             trajectory_time: None,
             desired: Desired::default(),
             trajectory_rate: 1.0,
+            late_switches: 0,
             iterations: 0,
             running: true,
         }
@@ -370,6 +374,12 @@ pub fn run(
             _ => true,
         };
         if end.poll_payload_when(due) == PayloadPoll::Swapped {
+            // Arrived after the time it was planned for: the switch is not continuous.
+            if let (Some(after), Some(t)) = (end.payload().and_then(|p| p.after), now)
+                && t > after + session.period()
+            {
+                status.late_switches += 1;
+            }
             session.start_trajectory();
         }
         if shutdown {

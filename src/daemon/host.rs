@@ -15,10 +15,6 @@ use std::net::SocketAddr;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-/// How far ahead on a running trajectory's time a new one takes over [s]: longer than
-/// planning the new one and handing it over take.
-pub const SWITCH_LEAD: f64 = 0.05;
-
 /// What can go wrong starting or driving a daemon.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -78,6 +74,7 @@ pub struct Daemon {
     model: Model<N>,
     hierarchy: Hierarchy<N>,
     limits: TrajectoryLimits,
+    switch_lead: f64,
 }
 
 impl Daemon {
@@ -106,6 +103,7 @@ impl Daemon {
             model,
             hierarchy,
             limits: config.trajectory,
+            switch_lead: config.socket.switch_lead,
         })
     }
 
@@ -171,11 +169,11 @@ impl Daemon {
     /// [`DaemonError::Busy`] if the payload ring is full.
     pub fn start(&mut self, plan: &Plan<N>, blend: Option<f64>) -> Result<(), DaemonError> {
         let status = self.status();
-        // While a trajectory runs, the switch is scheduled SWITCH_LEAD ahead on its time,
+        // While a trajectory runs, the switch is scheduled `switch_lead` ahead on its time,
         // from its values then (position, velocity, acceleration): C² continuous.
         let (from, after) = match (&self.running, status.trajectory_time) {
             (Some(old), Some(t)) if status.trajectory_rate == 1.0 => {
-                let at = t + SWITCH_LEAD;
+                let at = t + self.switch_lead;
                 (old.at(at), Some(at))
             }
             _ => (status.desired, None),

@@ -15,7 +15,7 @@ pub use cycle::{
     LoopEnd, ModelCheck, SHUTDOWN_SILENCE, ScheduledPlan, Status, fault_channel, run,
 };
 pub use demo::{LoopBench, bench_loop, demo, run as run_daemon};
-pub use host::{Daemon, DaemonError, SWITCH_LEAD};
+pub use host::{Daemon, DaemonError};
 
 pub use session::{
     Counters, Fault, GravityCompensation, N, REORDER_WINDOW, Request, Session, SessionConfig,

@@ -491,6 +491,7 @@ impl State_ {
             "errors": {
                 "decode": s.decode_errors, "receive": s.receive_errors, "send": s.send_errors,
                 "records_dropped": s.records_dropped,
+                "late_switches": s.late_switches,
             },
             "timing": s.timing.summary(),
             "levels": levels,

@@ -53,6 +53,10 @@ pub struct SocketConfig {
     pub stop_time: f64,
     /// `set_gains`: default ramp time [s].
     pub gain_ramp: f64,
+    /// `start` while a trajectory runs: the new one takes over this far ahead on the running
+    /// one's time [s], planned from its values then (longer than planning and handing over
+    /// take; a late plan is counted in the status's `late_switches`).
+    pub switch_lead: f64,
 }
 
 impl Default for SocketConfig {
@@ -68,6 +72,7 @@ impl Default for SocketConfig {
             max_uploads: 32,
             stop_time: 1.0,
             gain_ramp: 1.0,
+            switch_lead: 0.05,
         }
     }
 }
@@ -98,7 +103,11 @@ impl SocketConfig {
         let bad = |key: &str, v: String, reason: &str| {
             Err((format!("socket.{key}"), v, reason.to_owned()))
         };
-        for (key, v) in [("stop_time", self.stop_time), ("gain_ramp", self.gain_ramp)] {
+        for (key, v) in [
+            ("stop_time", self.stop_time),
+            ("gain_ramp", self.gain_ramp),
+            ("switch_lead", self.switch_lead),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(key, v.to_string(), "give a positive number of seconds");
             }
