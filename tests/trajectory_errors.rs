@@ -4,20 +4,12 @@
 
 mod common;
 
-use common::{Q0, repo_path};
-use lwrd::control::{Controller, Desired, Hierarchy, HierarchyConfig, Law};
-use lwrd::model::{Model, ModelConfig};
+use lwrd::control::{Desired, Hierarchy};
+use lwrd::model::Model;
 use lwrd::trajectory::{Plan, TrajectoryError, TrajectoryLimits, Upload};
-use nalgebra::SVector;
 
 fn lwr() -> (Hierarchy<7>, Model<7>, Desired<7>) {
-    let config = HierarchyConfig::load(&repo_path("config/hierarchy-lwr.toml")).unwrap();
-    let model: Model<7> =
-        ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
-    let hierarchy = Hierarchy::new(&config, &model).unwrap();
-    let hold =
-        Controller::new(model.clone(), hierarchy.clone(), Law::default()).hold(&SVector::from(Q0));
-    (hierarchy, model, hold)
+    common::lwr_hierarchy()
 }
 
 /// A per-level upload with these three levels.

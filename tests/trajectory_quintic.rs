@@ -6,20 +6,14 @@
 
 mod common;
 
-use common::{Q0, repo_path};
-use lwrd::control::{Controller, Desired, Hierarchy, HierarchyConfig, Law};
+use common::repo_path;
+use lwrd::control::{Desired, Hierarchy, HierarchyConfig};
 use lwrd::model::{Model, ModelConfig};
 use lwrd::trajectory::{LevelUpload, Plan, TrajectoryLimits, Upload, Waypoint};
-use nalgebra::{SVector, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 
 fn lwr() -> (Hierarchy<7>, Model<7>, Desired<7>) {
-    let config = HierarchyConfig::load(&repo_path("config/hierarchy-lwr.toml")).unwrap();
-    let model: Model<7> =
-        ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
-    let hierarchy = Hierarchy::new(&config, &model).unwrap();
-    let hold =
-        Controller::new(model.clone(), hierarchy.clone(), Law::default()).hold(&SVector::from(Q0));
-    (hierarchy, model, hold)
+    common::lwr_hierarchy()
 }
 
 fn wp(t: f64, x: &[f64]) -> Waypoint {

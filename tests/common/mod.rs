@@ -58,3 +58,16 @@ pub fn state<const N: usize>(
     let dq = SVector::from_fn(|k, _| model.joints()[k].limits.velocity.min(3.0) * udq[k]);
     (q, dq)
 }
+
+/// The shipped LWR hierarchy (Table III), its model, and the desired values that hold the
+/// start pose `Q0`.
+pub fn lwr_hierarchy() -> (lwrd::control::Hierarchy<7>, Model<7>, lwrd::control::Desired<7>) {
+    use lwrd::control::{Controller, Hierarchy, HierarchyConfig, Law};
+    let config = HierarchyConfig::load(&repo_path("config/hierarchy-lwr.toml")).unwrap();
+    let model: Model<7> =
+        lwrd::model::ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
+    let hierarchy = Hierarchy::new(&config, &model).unwrap();
+    let hold =
+        Controller::new(model.clone(), hierarchy.clone(), Law::default()).hold(&SVector::from(Q0));
+    (hierarchy, model, hold)
+}
