@@ -123,7 +123,6 @@ fn setup() -> (Daemon, HandKrc) {
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     let from = socket.local_addr().unwrap();
     let d = daemon(|c| {
-        c.fri.receive_timeout_ms = 5; // the silence test below
         c.fri.robot = Some(from.to_string().parse().unwrap());
     });
     let krc = HandKrc::new(d.local_addr(), socket);
@@ -234,13 +233,14 @@ fn nan_input_silence_and_lost_answers_fault_and_recover_engages_again() {
     let report = d.fault_report().expect("the evidence");
     assert!(report.records.len() > 100, "{} records", report.records.len());
 
-    // 2. recover, engage; then a silent link (20 ms): the daemon's receive times out.
+    // 2. recover, engage; then a silent link: the daemon's receive times out (after the
+    //    lockstep tests' 1 s, which counts as 1000 periods missed).
     d.request(Request::Recover).unwrap();
     k.until(&mut d, "recovered", |s| s.state == State::Monitoring && s.fault.is_none());
     engage(&mut d, &mut k);
     let s = d.wait_for("the silence noticed", LONG, |_| {}, |s| s.fault.is_some()).unwrap();
     assert!(
-        matches!(s.fault, Some(Fault::MissedPackets { allowed: 3, missed }) if missed > 3),
+        matches!(s.fault, Some(Fault::MissedPackets { allowed: 3, missed }) if missed >= 1000),
         "{:?}",
         s.fault
     );
