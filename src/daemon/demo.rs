@@ -206,10 +206,8 @@ pub fn run(config_path: &Path, start: bool) -> Result<()> {
         let mut record = config.record.clone();
         // Under systemd, a relative directory lives in StateDirectory= (/var/lib/lwrd).
         if let Some(state) =
-            std::env::var_os("STATE_DIRECTORY").filter(|_| record.directory.is_relative())
+            crate::rt::env_directory("STATE_DIRECTORY").filter(|_| record.directory.is_relative())
         {
-            let state =
-                std::path::PathBuf::from(state.to_string_lossy().split(':').next().unwrap_or(""));
             record.directory = state.join(&record.directory);
         }
         if record.enabled {

@@ -83,12 +83,10 @@ impl SocketConfig {
         if let Some(p) = &self.path {
             return p.clone();
         }
-        for var in ["RUNTIME_DIRECTORY", "XDG_RUNTIME_DIR"] {
-            if let Some(dir) = std::env::var_os(var).filter(|d| !d.is_empty()) {
-                // systemd may list several directories separated by ':'; take the first.
-                let dir = PathBuf::from(dir.to_string_lossy().split(':').next().unwrap_or(""));
-                return dir.join("lwrd.sock");
-            }
+        if let Some(dir) =
+            ["RUNTIME_DIRECTORY", "XDG_RUNTIME_DIR"].into_iter().find_map(crate::rt::env_directory)
+        {
+            return dir.join("lwrd.sock");
         }
         // SAFETY: geteuid(2) cannot fail and touches no memory.
         let uid = unsafe { libc::geteuid() };

@@ -129,8 +129,8 @@ pub use stats::{
     TimingSummary,
 };
 pub use systemd::{
-    ShutdownSignal, SystemdError, Watchdog, WatchdogTick, notify_ready, notify_status,
-    notify_stopping, notify_watchdog, under_systemd, watchdog_interval,
+    ShutdownSignal, SystemdError, Watchdog, WatchdogTick, env_directory, notify_ready,
+    notify_status, notify_stopping, notify_watchdog, under_systemd, watchdog_interval,
 };
 pub use thread::{
     RtConfig, RtError, RtReport, RtThread, SchedPolicy, configure_current_thread, spawn,

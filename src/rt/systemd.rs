@@ -96,6 +96,14 @@ pub fn notify_status(status: &str) -> Result<bool, SystemdError> {
     notify(NotifyState::Status(status), "STATUS")
 }
 
+/// The first directory an environment variable names (`RUNTIME_DIRECTORY=`,
+/// `STATE_DIRECTORY=`: systemd lists several separated by ':'), if it is set and not empty.
+pub fn env_directory(var: &str) -> Option<std::path::PathBuf> {
+    let value = std::env::var_os(var)?;
+    let first = value.to_string_lossy().split(':').next().unwrap_or("").to_owned();
+    (!first.is_empty()).then(|| std::path::PathBuf::from(first))
+}
+
 /// The watchdog interval (`WatchdogSec=`, from `WATCHDOG_USEC` when `WATCHDOG_PID` is
 /// unset or this process), if systemd expects pings.
 pub fn watchdog_interval() -> Option<Duration> {
