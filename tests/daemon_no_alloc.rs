@@ -1,5 +1,7 @@
 //! 10 000 steady cycles of the FRI session allocate nothing: engaged, tracking experiment
-//! #1's motion (its preallocated plan), answering a scripted KRC, with the encode of every answer. (The loop around
+//! #1's motion (its preallocated plan), answering a scripted KRC, with the encode of every
+//! answer and the law rehearsed before each measurement (the busy-poll window's warm-up,
+//! `Session::rehearse`). (The loop around
 //! it adds only the socket calls and wait-free rings, whose RT side `tests/rt_no_alloc.rs`
 //! checks.)
 
@@ -62,6 +64,8 @@ fn steady_cycles_do_not_allocate() {
     assert_no_alloc(|| {
         for k in 800..10_800 {
             next(&mut msr, k);
+            // The busy-poll window's warm-up of the law, as the loop does it.
+            session.rehearse();
             let cmd = session.on_measurement(black_box(&msr), Some(&plan)).expect("answered");
             cmd.encode(&mut out);
             black_box(&out);

@@ -324,3 +324,50 @@ fn the_trajectory_time_stops_at_the_end_of_the_plan() {
     assert_eq!(s.trajectory_time(), Some(plan.duration()), "the time ran past the end");
     assert!(s.desired().dx.norm() < 1e-9, "at rest at the end: {}", s.desired().dx);
 }
+
+#[test]
+fn rehearsing_the_law_between_measurements_changes_no_answer() {
+    // The loop rehearses the law as it wakes to busy-poll: the same measurements must get
+    // the same answers, to the bit, with and without it, through engage, a moving arm, a
+    // hold between cycles (new desired values), the stop and monitor mode.
+    let mut plain = session();
+    let mut rehearsed = session();
+    let (mut a, mut b) = (Krc::new(), Krc::new());
+    let mut rehearsals_with_law = 0;
+    for cycle in 0..2000 {
+        let q: [f32; 7] =
+            std::array::from_fn(|k| Q0[k] + 0.05 * ((cycle as f32) * 0.004 + k as f32).sin());
+        (a.q, b.q) = (q, q);
+        match cycle {
+            1 => {
+                plain.request(Request::Start);
+                rehearsed.request(Request::Start);
+            }
+            2 => (a.state, b.state) = (FriState::Command, FriState::Command),
+            900 => {
+                plain.hold();
+                rehearsed.hold();
+            }
+            1200 => {
+                plain.request(Request::Stop);
+                rehearsed.request(Request::Stop);
+            }
+            _ => {}
+        }
+        let expected = plain.on_measurement(&a.msr(), None).unwrap();
+        rehearsals_with_law += usize::from(rehearsed.law_ran());
+        rehearsed.rehearse();
+        let got = rehearsed.on_measurement(&b.msr(), None).unwrap();
+        let (mut x, mut y) = ([0u8; fri_protocol::CMD_SIZE], [0u8; fri_protocol::CMD_SIZE]);
+        expected.encode(&mut x);
+        got.encode(&mut y);
+        assert!(x == y, "cycle {cycle}: the answers differ");
+        let (p, r) = (&plain.controller().output, &rehearsed.controller().output);
+        assert_eq!(format!("{p:?}"), format!("{r:?}"), "cycle {cycle}: the controllers differ");
+        if got.krl.int_data[15] == krl::STOP && cycle > 1200 {
+            (a.state, b.state) = (FriState::Monitor, FriState::Monitor);
+        }
+    }
+    assert!(rehearsals_with_law > 1000, "the law was rehearsed {rehearsals_with_law} times");
+    assert_eq!(rehearsed.state(), State::Monitoring, "{:?}", rehearsed.fault());
+}

@@ -1,7 +1,8 @@
 //! The FRI socket on loopback (127.0.0.1 only): bind to port 0, receive and answer,
 //! timeout (never shorter than configured), foreign-source filtering and the lock onto the
-//! session's peer, truncation, DSCP and SO_PRIORITY set or warned, and the `[fri]`
-//! section's defaults and validation.
+//! session's peer, truncation, DSCP and SO_PRIORITY set or warned, the busy-poll window
+//! around the expected datagram (the loop's hook called as it opens, the timeout kept), and
+//! the `[fri]` section's defaults and validation.
 
 use lwrd::rt::{FriSocket, FriSocketConfig, RecvError, RobotAddr, SendError, SocketError};
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, UdpSocket};
@@ -260,7 +261,13 @@ fn fri_section_defaults_parse_and_validation_names_key_and_value() {
     let unknown = toml::from_str::<File>("[fri]\nport = 1\n").err().unwrap().to_string();
     assert!(unknown.contains("port"), "{unknown}");
 
-    let cases: [(FriSocketConfig, &str); 6] = [
+    assert_eq!(config.busy_poll_us, 100);
+    FriSocketConfig { busy_poll_us: 250, ..config.clone() }.validate().unwrap();
+    let cases: [(FriSocketConfig, &str); 7] = [
+        (
+            FriSocketConfig { busy_poll_us: 251, ..config.clone() },
+            "fri.busy_poll_us = 251: must be in 0..=250 [µs]",
+        ),
         (
             FriSocketConfig { receive_timeout_ms: 0, ..config.clone() },
             "fri.receive_timeout_ms = 0: must be in 1..=1000",
@@ -289,4 +296,98 @@ fn fri_section_defaults_parse_and_validation_names_key_and_value() {
         let bind = FriSocket::bind(&bad).unwrap_err();
         assert!(matches!(bind, SocketError::Config(_)), "{bind:?}");
     }
+}
+
+fn busy_polling(timeout_ms: u64, busy_poll_us: u64) -> FriSocket {
+    let config = FriSocketConfig {
+        bind: SocketAddr::new(LOCALHOST, 0),
+        receive_timeout_ms: timeout_ms,
+        busy_poll_us,
+        ..FriSocketConfig::default()
+    };
+    FriSocket::bind(&config).expect("bind on loopback")
+}
+
+#[test]
+fn busy_polling_calls_the_hook_as_the_window_opens_and_takes_the_datagram() {
+    let mut socket = busy_polling(1000, 250);
+    let local = socket.local_addr();
+    let robot = peer();
+    let mut buf = [0u8; 64];
+    // Expected in 20 ms, sent in 20 ms: the wait sleeps to 250 µs before, the hook runs once
+    // there, then the poll takes the datagram.
+    let expected = Instant::now() + Duration::from_millis(20);
+    let sender = std::thread::spawn(move || {
+        std::thread::sleep(expected.saturating_duration_since(Instant::now()));
+        robot.send_to(b"measurement", local).unwrap();
+    });
+    socket.expect(expected);
+    let mut opened = Vec::new();
+    let got = socket.recv_with(&mut buf, || opened.push(Instant::now())).unwrap();
+    sender.join().unwrap();
+    assert_eq!(&buf[..got.len], b"measurement");
+    assert_eq!(opened.len(), 1, "the hook runs once");
+    let window = expected - Duration::from_micros(250);
+    assert!(opened[0] >= window, "the hook ran {:?} before the window", window - opened[0]);
+    assert!(got.at >= opened[0]);
+}
+
+#[test]
+fn a_datagram_before_the_window_is_taken_at_once_without_the_hook() {
+    let mut socket = busy_polling(1000, 100);
+    let robot = peer();
+    let mut buf = [0u8; 64];
+    robot.send_to(b"early", socket.local_addr()).unwrap();
+    socket.expect(Instant::now() + Duration::from_millis(500));
+    let start = Instant::now();
+    let got = socket.recv_with(&mut buf, || panic!("the hook ran before the window")).unwrap();
+    assert_eq!(&buf[..got.len], b"early");
+    assert!(start.elapsed() < Duration::from_millis(400), "waited {:?}", start.elapsed());
+}
+
+#[test]
+fn busy_polling_keeps_the_receive_timeout_and_an_expectation_lasts_one_recv() {
+    let mut socket = busy_polling(20, 250);
+    let mut buf = [0u8; 64];
+    // Expected inside the timeout, nothing comes: the hook once, then Timeout after the
+    // whole 20 ms, never before.
+    let start = Instant::now();
+    socket.expect(start + Duration::from_millis(5));
+    let mut hooks = 0;
+    assert_eq!(socket.recv_with(&mut buf, || hooks += 1), Err(RecvError::Timeout));
+    let waited = start.elapsed();
+    assert_eq!(hooks, 1);
+    assert!(waited >= Duration::from_millis(20), "returned after {waited:?}");
+    assert!(waited < Duration::from_secs(5), "returned after {waited:?}");
+    // The expectation was taken by that recv: the next one only waits.
+    assert_eq!(
+        socket.recv_with(&mut buf, || panic!("no expectation, no window")),
+        Err(RecvError::Timeout)
+    );
+    // Expected in the past, or past the timeout: no window inside the wait.
+    socket.expect(Instant::now() - Duration::from_millis(3));
+    assert_eq!(socket.recv_with(&mut buf, || panic!("a past window")), Err(RecvError::Timeout));
+    socket.expect(Instant::now() + Duration::from_secs(3));
+    let start = Instant::now();
+    assert_eq!(
+        socket.recv_with(&mut buf, || panic!("a window past the timeout")),
+        Err(RecvError::Timeout)
+    );
+    assert!(start.elapsed() >= Duration::from_millis(20));
+    assert!(
+        start.elapsed() < Duration::from_secs(2),
+        "waited for the expectation, not the timeout"
+    );
+}
+
+#[test]
+fn without_a_window_the_hook_never_runs() {
+    let mut socket = busy_polling(10, 0);
+    let mut buf = [0u8; 64];
+    socket.expect(Instant::now() + Duration::from_millis(2));
+    assert_eq!(socket.recv_with(&mut buf, || panic!("busy_poll_us = 0")), Err(RecvError::Timeout));
+    assert_eq!(socket.report().busy_poll_us, 0);
+    assert!(!socket.report().to_string().contains("busy-poll"));
+    let polling = busy_polling(10, 100);
+    assert!(polling.report().to_string().contains("busy-poll ±100 µs"), "{}", polling.report());
 }

@@ -82,6 +82,7 @@ pub fn bench(args: &BenchArgs) -> Result<()> {
         "cycles {}, missed {}, longest run of misses {}, fault {:?}",
         b.counters.cycles, b.counters.missed, b.counters.longest_miss_run, b.fault
     );
+    print_busy_poll("daemon", &b.busy_poll);
     Ok(())
 }
 
@@ -94,6 +95,15 @@ fn print_row(name: &str, p: &Percentiles) {
         "{:<46} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2}",
         name, p.p50_us, p.p99_us, p.p999_us, p.max_us, p.mean_us
     );
+}
+
+fn print_busy_poll(who: &str, c: &crate::rt::BusyPollCounts) {
+    if c.windows > 0 {
+        println!(
+            "{who}: busy-poll windows {}, datagrams caught in them {}, windows missed {}",
+            c.windows, c.caught, c.missed
+        );
+    }
 }
 
 fn print_phases(p: &Phases) {
@@ -128,6 +138,8 @@ fn print_baseline(b: &BaselineBench) {
         "daemon: cycles {}, missed {}, fault {:?}; echo: missed {}",
         b.daemon.counters.cycles, b.daemon.counters.missed, b.daemon.fault, b.echo.missed
     );
+    print_busy_poll("echo", &b.echo.busy_poll);
+    print_busy_poll("daemon", &b.daemon.busy_poll);
     println!("{:<52} {:>8} {:>8}", "ratio", "measured", "target");
     for r in &b.ratios {
         println!(
@@ -265,6 +277,8 @@ pub struct LoopBench {
     pub counters: crate::daemon::Counters,
     /// Faults during the run.
     pub fault: Option<String>,
+    /// What the socket's busy-poll windows caught over the whole run.
+    pub busy_poll: crate::rt::BusyPollCounts,
     /// The last pose held \[rad\] and its velocity \[rad/s\] (where the hot step is timed).
     #[serde(skip)]
     pub last: Option<([f64; N], [f64; N])>,
@@ -352,6 +366,7 @@ pub fn bench_loop(config: &Config, sim_config: &Path, seconds: f64) -> Result<Lo
         running: Phases::of(&records),
         counters: last.counters,
         fault: last.fault.map(|f| f.to_string()),
+        busy_poll: last.busy_poll,
         last: records.last().map(|r| (r.q, r.dq)),
     })
 }
@@ -367,6 +382,8 @@ pub struct EchoBench {
     pub latency: Percentiles,
     /// Decode → encoded (exact).
     pub compute: Percentiles,
+    /// What the socket's busy-poll windows caught over the whole run.
+    pub busy_poll: crate::rt::BusyPollCounts,
 }
 
 /// The bare echo loop ([`Daemon::spawn_echo`]) against the same simulated KRC for `seconds`.
@@ -377,7 +394,7 @@ fn bench_echo(config: &Config, sim_config: &Path, seconds: f64) -> Result<EchoBe
     // The first second lets the KRC's link settle, as the daemon's engaging does.
     let measured =
         collect(&mut echo, 1.0, |_| false).and_then(|_| collect(&mut echo, seconds, |_| true));
-    let (_, _) = echo.shutdown()?;
+    let (_, last) = echo.shutdown()?;
     stop.store(true, Ordering::Relaxed);
     let _ = peer.join();
     let records = measured?;
@@ -390,6 +407,7 @@ fn bench_echo(config: &Config, sim_config: &Path, seconds: f64) -> Result<EchoBe
         missed,
         latency: Percentiles::of(records.iter().map(|r| f64::from(r.latency_us))),
         compute: Percentiles::of(records.iter().map(|r| f64::from(r.compute_us))),
+        busy_poll: last.busy_poll,
     })
 }
 

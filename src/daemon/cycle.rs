@@ -22,7 +22,9 @@
 use super::session::{Counters, Fault, LastRequest, N, Request, Session, State, mirrored_reply};
 use crate::control::{Desired, Gains};
 use crate::model::Model;
-use crate::rt::{CycleTimes, FriSocket, PayloadPoll, RecvError, RtEnd, TimingStats};
+use crate::rt::{
+    BusyPollCounts, CycleTimes, FriSocket, PayloadPoll, RecvError, RtEnd, TimingStats,
+};
 use crate::trajectory::Plan;
 use fri_protocol::{CMD_SIZE, FriState, InterfaceStatistics, MsrDatagram, Quality, SendCounter};
 use nalgebra::SVector;
@@ -112,6 +114,8 @@ pub struct Status {
     pub decode_errors: u64,
     /// Datagrams from sources other than the session's peer (and `fri.robot`), dropped.
     pub foreign: u64,
+    /// What the FRI socket's busy-poll windows caught (`fri.busy_poll_us`).
+    pub busy_poll: BusyPollCounts,
     /// Datagrams truncated, or failed receives.
     pub receive_errors: u64,
     /// Answers that could not be sent.
@@ -161,6 +165,7 @@ impl Status {
             model_check: ModelCheck::default(),
             decode_errors: 0,
             foreign: 0,
+            busy_poll: BusyPollCounts::default(),
             receive_errors: 0,
             send_errors: 0,
             records_dropped: 0,
@@ -498,7 +503,7 @@ pub fn run(
             break Exit::HostGone;
         }
         let mut answered = false;
-        match socket.recv(&mut buf) {
+        match socket.recv_with(&mut buf, || session.rehearse()) {
             Ok(received) => {
                 let compute_start = Instant::now();
                 match MsrDatagram::decode(&buf[..received.len]) {
@@ -516,25 +521,19 @@ pub fn run(
                             }
                             cmd.encode(&mut out);
                             let compute_end = Instant::now();
-                            let phases = match session.law_span() {
-                                Some((law_start, law_end)) => CyclePhases {
-                                    decode_us: micros(compute_start, decoded),
-                                    prepare_us: micros(decoded, law_start),
-                                    law_us: micros(law_start, law_end),
-                                    shape_us: micros(law_end, answered_at),
-                                    encode_us: micros(answered_at, compute_end),
-                                    send_us: 0.0,
-                                    bookkeeping_us,
-                                },
-                                None => CyclePhases {
-                                    decode_us: micros(compute_start, decoded),
-                                    prepare_us: micros(decoded, answered_at),
-                                    law_us: f32::NAN,
-                                    shape_us: 0.0,
-                                    encode_us: micros(answered_at, compute_end),
-                                    send_us: 0.0,
-                                    bookkeeping_us,
-                                },
+                            // Without the law, prepare runs to the answer and shape is 0.
+                            let (law_start, law_us, law_end) = match session.law_span() {
+                                Some((start, end)) => (start, micros(start, end), end),
+                                None => (answered_at, f32::NAN, answered_at),
+                            };
+                            let phases = CyclePhases {
+                                decode_us: micros(compute_start, decoded),
+                                prepare_us: micros(decoded, law_start),
+                                law_us,
+                                shape_us: micros(law_end, answered_at),
+                                encode_us: micros(answered_at, compute_end),
+                                send_us: 0.0,
+                                bookkeeping_us,
                             };
                             if socket.send_to(&out, received.from).is_err() {
                                 status.send_errors += 1;
@@ -545,6 +544,9 @@ pub fn run(
                             }
                             let sent = Instant::now();
                             last_sent = Some(sent);
+                            if let Ok(period) = Duration::try_from_secs_f64(session.period()) {
+                                socket.expect(received.at + period);
+                            }
                             status.timing.record_cycle(CycleTimes {
                                 received: received.at,
                                 compute_start,
@@ -581,9 +583,8 @@ pub fn run(
                                 error: law(output.error.into()),
                                 energy: law(output.energy),
                                 levels: status.levels as u8,
-                                latency_us: ((sent - received.at).as_secs_f64() * 1e6) as f32,
-                                compute_us: ((compute_end - compute_start).as_secs_f64() * 1e6)
-                                    as f32,
+                                latency_us: micros(received.at, sent),
+                                compute_us: micros(compute_start, compute_end),
                                 phases: CyclePhases {
                                     send_us: micros(compute_end, sent),
                                     ..phases
@@ -620,6 +621,7 @@ pub fn run(
         status.counters = session.counters();
         status.time = session.time();
         status.foreign = socket.foreign_count();
+        status.busy_poll = socket.busy_poll_counts();
         status.records_dropped = end.records_dropped();
         status.trajectory_time = session.trajectory_time();
         status.desired = *session.desired();
@@ -674,6 +676,10 @@ pub fn echo(mut socket: FriSocket, mut end: LoopEnd, strategy_index: usize) -> E
             socket.lock(received.from);
         }
         let sent = Instant::now();
+        let period = Duration::try_from_secs_f64(f64::from(msr.interface.desired_msr_sample_time));
+        if let Some(period) = period.ok().filter(|p| !p.is_zero()) {
+            socket.expect(received.at + period);
+        }
         status.timing.record_cycle(CycleTimes {
             received: received.at,
             compute_start,
@@ -698,10 +704,12 @@ pub fn echo(mut socket: FriSocket, mut end: LoopEnd, strategy_index: usize) -> E
             ..CycleRecord::EMPTY
         });
         if status.counters.cycles.is_multiple_of(100) {
+            status.busy_poll = socket.busy_poll_counts();
             end.publish_status(&status);
         }
     };
     status.running = false;
+    status.busy_poll = socket.busy_poll_counts();
     end.publish_status(&status);
     exit
 }

@@ -511,6 +511,18 @@ pub struct Session {
     /// When the law ran in the last cycle (start, end), if it did: its errors are
     /// current, and the loop's cycle record times it.
     law_span: Option<(Instant, Instant)>,
+    /// What the law ran on last, for [`Session::rehearse`].
+    law_inputs: LawInputs,
+}
+
+/// The law's inputs of one step: joint positions \[rad\] and velocities \[rad/s\], the desired
+/// values, the external joint torques \[N·m\].
+#[derive(Debug, Clone, Copy, Default)]
+struct LawInputs {
+    q: Joints,
+    dq: Joints,
+    desired: Desired<N>,
+    tau_ext: Joints,
 }
 
 impl Session {
@@ -546,6 +558,7 @@ impl Session {
             started: false,
             last_gap: 0,
             law_span: None,
+            law_inputs: LawInputs::default(),
         }
     }
 
@@ -611,6 +624,20 @@ impl Session {
     /// When the law ran in the last cycle (its start and end), if it did.
     pub fn law_span(&self) -> Option<(Instant, Instant)> {
         self.law_span
+    }
+
+    /// Runs the law again on the last cycle's inputs, if it ran in the last cycle, so that its
+    /// code and data are in the caches when the next measurement comes (the loop calls this
+    /// as it wakes to busy-poll, `fri.busy_poll_us`). The law is a function of its inputs:
+    /// it leaves the controller as the last cycle left it, and changes nothing else.
+    ///
+    /// # Real-time
+    /// No allocation, no locks, no system calls.
+    pub fn rehearse(&mut self) {
+        if self.law_span.is_some() {
+            let LawInputs { q, dq, desired, tau_ext } = self.law_inputs;
+            self.controller.step(&q, &dq, &desired, Some(&tau_ext));
+        }
     }
 
     fn settle(&mut self, request: Request, outcome: Outcome) {
@@ -1075,6 +1102,7 @@ impl Session {
         let law_start = Instant::now();
         let out = *self.controller.step(q, dq, &self.desired, Some(&tau_ext));
         self.law_span = Some((law_start, Instant::now()));
+        self.law_inputs = LawInputs { q: *q, dq: *dq, desired: self.desired, tau_ext };
         let blend = match self.state {
             State::Engaging => ((now - self.since) / self.config.blend_time).clamp(0.0, 1.0),
             State::Stopping => (1.0 - (now - self.since) / self.config.blend_time).clamp(0.0, 1.0),

@@ -876,6 +876,7 @@ impl State_ {
                 "records_dropped": s.records_dropped,
                 "late_switches": s.late_switches,
             },
+            "busy_poll": s.busy_poll,
             "timing": s.timing.summary(),
             "recording": self.recording.as_ref().map(|r| json!({
                 "on": r.recorder.is_some(),

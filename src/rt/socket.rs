@@ -9,11 +9,21 @@
 //! high-resolution timer (`SO_RCVTIMEO` would be rounded up to the scheduler tick: a 5 ms
 //! timeout took about 7.5 ms with `CONFIG_HZ=250`), on a non-blocking socket.
 //!
+//! With `fri.busy_poll_us` = W > 0 and the next datagram's expected arrival given
+//! ([`FriSocket::expect`]), the wait sleeps until W before it, then polls without sleeping
+//! until W after it, then sleeps again for the rest of the timeout. A CPU that has slept
+//! a millisecond wakes slowly (the idle state's exit; on a VM, the halted vCPU's re-entry) and
+//! runs its first microseconds from cold caches: measured on a 2-core VM, the bare echo's
+//! packet-in → packet-out fell from 20.4 to 7.8 µs (p50) and the law's step inside the loop
+//! from 17.8 to 9.0 µs when the thread did not sleep at all. The cost is at most 2W of one CPU
+//! per period. The loop rehearses the law as the window opens (`Session::rehearse`), so that
+//! its first step after the datagram runs from warm caches.
+//!
 //! # Real-time
 //!
-//! [`FriSocket::recv`] is a `ppoll` and a `recvfrom`, [`FriSocket::send_to`] one `sendto`;
-//! both allocate nothing and return `Copy` errors. `recv` blocks up to the receive
-//! timeout; `send_to` never blocks (`MSG_DONTWAIT`: a full send queue is
+//! [`FriSocket::recv`] is a `ppoll` (or, busy-polling, a run of them with a zero timeout and
+//! the clock's vDSO reads) and a `recvfrom`, [`FriSocket::send_to`] one `sendto`; both
+//! allocate nothing and return `Copy` errors. `recv` blocks up to the receive timeout; `send_to` never blocks (`MSG_DONTWAIT`: a full send queue is
 //! [`SendError::WouldBlock`]).
 
 use super::{ConfigError, Errno};
@@ -37,6 +47,11 @@ pub const DEFAULT_RECEIVE_TIMEOUT_MS: u64 = 5;
 pub const MAX_RECEIVE_TIMEOUT_MS: u64 = 1000;
 /// Default DSCP of the datagrams sent: 46, Expedited Forwarding.
 pub const DEFAULT_DSCP: u8 = 46;
+/// Longest busy-poll window accepted \[µs\]: a quarter of the fastest FRI period (1 ms), so
+/// that the thread sleeps at least half of every period.
+pub const MAX_BUSY_POLL_US: u64 = 250;
+/// Default busy-poll window \[µs\].
+pub const DEFAULT_BUSY_POLL_US: u64 = 100;
 
 /// Where the robot's packets come from: an IP address (any port) or an address and port.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize, Serialize)]
@@ -123,6 +138,10 @@ pub struct FriSocketConfig {
     pub robot: Option<RobotAddr>,
     /// How long one `recv` waits \[ms\], 1..=1000. Default 5.
     pub receive_timeout_ms: u64,
+    /// Busy-poll window \[µs\], 0..=250: `recv` polls without sleeping from this long before
+    /// the next measurement's expected arrival to this long after it (module docs). 0 = never
+    /// busy-poll. Default [`DEFAULT_BUSY_POLL_US`].
+    pub busy_poll_us: u64,
     /// DSCP of the datagrams sent, 0..=63 (`IP_TOS` = DSCP << 2; `IPV6_TCLASS` on IPv6).
     /// Default 46 (Expedited Forwarding); 0 = best effort. A refusal is a warning.
     pub dscp: Option<u8>,
@@ -137,6 +156,7 @@ impl Default for FriSocketConfig {
             bind: SocketAddr::new(IpAddr::V4(Ipv4Addr::UNSPECIFIED), FRI_PORT),
             robot: None,
             receive_timeout_ms: DEFAULT_RECEIVE_TIMEOUT_MS,
+            busy_poll_us: DEFAULT_BUSY_POLL_US,
             dscp: Some(DEFAULT_DSCP),
             priority: None,
         }
@@ -160,6 +180,16 @@ impl FriSocketConfig {
                 "fri.receive_timeout_ms",
                 self.receive_timeout_ms,
                 format!("must be in 1..={MAX_RECEIVE_TIMEOUT_MS} [ms]"),
+            ));
+        }
+        if self.busy_poll_us > MAX_BUSY_POLL_US {
+            return Err(ConfigError::invalid(
+                "fri.busy_poll_us",
+                self.busy_poll_us,
+                format!(
+                    "must be in 0..={MAX_BUSY_POLL_US} [µs] (the thread must sleep most of a 1 ms \
+                     period)"
+                ),
             ));
         }
         if let Some(dscp) = self.dscp
@@ -212,6 +242,8 @@ pub struct SocketReport {
     pub local: SocketAddr,
     /// The receive timeout \[ms\] (`ppoll`'s).
     pub receive_timeout_ms: u64,
+    /// The busy-poll window \[µs\] (0: none).
+    pub busy_poll_us: u64,
     /// The DSCP read back from `IP_TOS` / `IPV6_TCLASS`, if it could be read.
     pub dscp: Option<u8>,
     /// `SO_PRIORITY` read back (Linux), if it could be read.
@@ -225,6 +257,9 @@ pub struct SocketReport {
 impl fmt::Display for SocketReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "FRI socket {}: receive timeout {} ms", self.local, self.receive_timeout_ms)?;
+        if self.busy_poll_us > 0 {
+            write!(f, ", busy-poll ±{} µs", self.busy_poll_us)?;
+        }
         match self.dscp {
             Some(dscp) => write!(f, ", DSCP {dscp}")?,
             None => write!(f, ", DSCP unknown")?,
@@ -354,6 +389,17 @@ pub enum SendError {
     },
 }
 
+/// What the busy-poll windows caught ([`FriSocket::busy_poll_counts`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct BusyPollCounts {
+    /// Waits that slept until the window opened (the hook ran there).
+    pub windows: u64,
+    /// Datagrams taken while polling in a window.
+    pub caught: u64,
+    /// Windows that closed without a datagram (the wait slept on).
+    pub missed: u64,
+}
+
 /// The FRI socket. Owned by the RT thread.
 #[derive(Debug)]
 pub struct FriSocket {
@@ -361,7 +407,11 @@ pub struct FriSocket {
     robot: Option<RobotAddr>,
     /// The FRI session's peer, once locked.
     peer: Option<SocketAddr>,
-    timeout: libc::timespec,
+    timeout: Duration,
+    busy_poll: Duration,
+    /// When the next datagram is expected ([`FriSocket::expect`]); taken by the next `recv`.
+    expected: Option<Instant>,
+    busy_poll_counts: BusyPollCounts,
     report: SocketReport,
     foreign: u64,
     truncated: u64,
@@ -393,10 +443,6 @@ impl FriSocket {
             .set_nonblocking(true)
             .map_err(|e| SocketError::Option { option: "O_NONBLOCK", errno: Errno::of(&e) })?;
         let timeout = config.receive_timeout();
-        let timeout = libc::timespec {
-            tv_sec: timeout.as_secs() as libc::time_t,
-            tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
-        };
 
         let mut warnings = Vec::new();
         if let Some(dscp) = config.dscp {
@@ -443,6 +489,7 @@ impl FriSocket {
         let report = SocketReport {
             local,
             receive_timeout_ms: config.receive_timeout_ms,
+            busy_poll_us: config.busy_poll_us,
             dscp,
             priority,
             robot: config.robot,
@@ -453,6 +500,9 @@ impl FriSocket {
             robot: config.robot,
             peer: None,
             timeout,
+            busy_poll: Duration::from_micros(config.busy_poll_us),
+            expected: None,
+            busy_poll_counts: BusyPollCounts::default(),
             report,
             foreign: 0,
             truncated: 0,
@@ -503,6 +553,11 @@ impl FriSocket {
         self.foreign
     }
 
+    /// What the busy-poll windows caught so far.
+    pub fn busy_poll_counts(&self) -> BusyPollCounts {
+        self.busy_poll_counts
+    }
+
     /// Datagrams dropped because they were longer than the buffer.
     pub fn truncated_count(&self) -> u64 {
         self.truncated
@@ -521,27 +576,27 @@ impl FriSocket {
     ///
     /// # Real-time
     ///
-    /// One `ppoll(2)`, blocking up to the receive timeout, and one non-blocking
-    /// `recvfrom(2)`; no allocation, no lock.
+    /// One `ppoll(2)`, blocking up to the receive timeout (busy-polling: up to two, and
+    /// zero-timeout ones between them), and one non-blocking `recvfrom(2)`; no allocation,
+    /// no lock.
     pub fn recv(&mut self, buf: &mut [u8]) -> Result<Received, RecvError> {
-        let mut fd = libc::pollfd {
-            fd: std::os::fd::AsRawFd::as_raw_fd(&self.socket),
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
-        let ready = unsafe { libc::ppoll(&mut fd, 1, &self.timeout, std::ptr::null()) };
-        match ready {
-            0 => return Err(RecvError::Timeout),
-            r if r < 0 => {
-                let e = std::io::Error::last_os_error();
-                return Err(match e.kind() {
-                    ErrorKind::Interrupted => RecvError::Interrupted,
-                    _ => RecvError::Io { errno: Errno::of(&e) },
-                });
-            }
-            _ => {}
-        }
+        self.recv_with(buf, || {})
+    }
+
+    /// [`FriSocket::recv`], calling `on_window` once if the wait sleeps until the busy-poll
+    /// window opens (no datagram yet): the loop warms its caches there.
+    ///
+    /// # Errors
+    /// As [`FriSocket::recv`].
+    ///
+    /// # Real-time
+    /// As [`FriSocket::recv`], plus `on_window`.
+    pub fn recv_with(
+        &mut self,
+        buf: &mut [u8],
+        on_window: impl FnOnce(),
+    ) -> Result<Received, RecvError> {
+        self.wait(on_window)?;
         let capacity = buf.len();
         // SAFETY: `Socket::recv_from_with_flags` never writes uninitialised bytes into the
         // buffer (socket2's documented guarantee), so viewing the initialised `buf` as
@@ -569,6 +624,79 @@ impl FriSocket {
                 ErrorKind::Interrupted => RecvError::Interrupted,
                 _ => RecvError::Io { errno: Errno::of(&e) },
             }),
+        }
+    }
+
+    /// The next datagram is expected at `at` (the last one's arrival plus the period): the
+    /// next [`FriSocket::recv`] busy-polls around it when `fri.busy_poll_us` > 0. Taken by
+    /// that `recv` only.
+    pub fn expect(&mut self, at: Instant) {
+        self.expected = Some(at);
+    }
+
+    /// Waits until a datagram can be read or the receive timeout has passed, busy-polling
+    /// around the expected arrival (module docs); `on_window` runs as the window opens.
+    fn wait(&mut self, on_window: impl FnOnce()) -> Result<(), RecvError> {
+        let start = Instant::now();
+        let deadline = start + self.timeout;
+        let spin = match self.expected.take() {
+            Some(at) if !self.busy_poll.is_zero() => {
+                let from = at.checked_sub(self.busy_poll).unwrap_or(at).max(start);
+                Some((from, (at + self.busy_poll).min(deadline)))
+            }
+            _ => None,
+        };
+        let Some((from, until)) = spin.filter(|(from, until)| from < until) else {
+            return self.poll(self.timeout);
+        };
+        if from > start {
+            match self.poll(from - start) {
+                Err(RecvError::Timeout) => {
+                    self.busy_poll_counts.windows += 1;
+                    on_window();
+                }
+                ready => return ready,
+            }
+        }
+        loop {
+            match self.poll(Duration::ZERO) {
+                Err(RecvError::Timeout) => {}
+                ready => {
+                    self.busy_poll_counts.caught += 1;
+                    return ready;
+                }
+            }
+            let now = Instant::now();
+            if now >= until {
+                self.busy_poll_counts.missed += 1;
+                return self.poll(deadline.saturating_duration_since(now));
+            }
+            std::hint::spin_loop();
+        }
+    }
+
+    /// One `ppoll(2)` of the socket for reading, up to `timeout`.
+    fn poll(&self, timeout: Duration) -> Result<(), RecvError> {
+        let mut fd = libc::pollfd {
+            fd: std::os::fd::AsRawFd::as_raw_fd(&self.socket),
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let timeout = libc::timespec {
+            tv_sec: timeout.as_secs() as libc::time_t,
+            tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        match unsafe { libc::ppoll(&mut fd, 1, &timeout, std::ptr::null()) } {
+            0 => Err(RecvError::Timeout),
+            r if r < 0 => {
+                let e = std::io::Error::last_os_error();
+                Err(match e.kind() {
+                    ErrorKind::Interrupted => RecvError::Interrupted,
+                    _ => RecvError::Io { errno: Errno::of(&e) },
+                })
+            }
+            _ => Ok(()),
         }
     }
 
