@@ -215,6 +215,9 @@ fn many_clients_beside_a_subscriber_that_never_reads() {
     let s = c.call("status", None).unwrap();
     assert_eq!(s["state"], "Running");
     assert_eq!(s["errors"]["records_dropped"], 0, "{s}");
+    let b = &s["busy_poll"];
+    let count = |k: &str| b[k].as_u64().unwrap_or_else(|| panic!("busy_poll.{k}: {s}"));
+    assert!(count("caught") + count("missed") <= count("windows"), "{s}");
     // The stalled subscriber, reading at last, is told what it lost.
     let mut lagged = false;
     for _ in 0..5000 {

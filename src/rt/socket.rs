@@ -10,14 +10,15 @@
 //! timeout took about 7.5 ms with `CONFIG_HZ=250`), on a non-blocking socket.
 //!
 //! With `fri.busy_poll_us` = W > 0 and the next datagram's expected arrival given
-//! ([`FriSocket::expect`]), the wait sleeps until W before it, then polls without sleeping
-//! until W after it, then sleeps again for the rest of the timeout. A CPU that has slept
-//! a millisecond wakes slowly (the idle state's exit; on a VM, the halted vCPU's re-entry) and
-//! runs its first microseconds from cold caches: measured on a 2-core VM, the bare echo's
-//! packet-in → packet-out fell from 20.4 to 7.8 µs (p50) and the law's step inside the loop
-//! from 17.8 to 9.0 µs when the thread did not sleep at all. The cost is at most 2W of one CPU
-//! per period. The loop rehearses the law as the window opens (`Session::rehearse`), so that
-//! its first step after the datagram runs from warm caches.
+//! ([`FriSocket::expect`]), the wait sleeps until W before it, calls the loop's hook there
+//! ([`FriSocket::recv_with`]: the loop rehearses the law, `Session::rehearse`), then polls
+//! without sleeping until W after it, then sleeps again for the rest of the timeout. A CPU
+//! that has slept a millisecond wakes slowly (the idle state's exit; on a VM, the halted
+//! vCPU's re-entry) and runs its first microseconds from cold caches. On a 2-core VM, the
+//! law's step inside the loop went from 16.8 to 7.4 µs at the median with W = 100 µs (the hot
+//! step is 7.0), and the loop's packet-in → packet-out p99.9 from 303 to 88 µs
+//! (docs/performance.md). The cost is at most 2W of one CPU per period, about W when the
+//! datagrams come on time; [`BusyPollCounts`] says how many windows caught theirs.
 //!
 //! # Real-time
 //!
@@ -392,7 +393,8 @@ pub enum SendError {
 /// What the busy-poll windows caught ([`FriSocket::busy_poll_counts`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct BusyPollCounts {
-    /// Waits that slept until the window opened (the hook ran there).
+    /// Waits that polled in a window (most slept until it opened, and the hook ran there;
+    /// a wait that began inside one polls at once).
     pub windows: u64,
     /// Datagrams taken while polling in a window.
     pub caught: u64,
@@ -651,20 +653,19 @@ impl FriSocket {
         };
         if from > start {
             match self.poll(from - start) {
-                Err(RecvError::Timeout) => {
-                    self.busy_poll_counts.windows += 1;
-                    on_window();
-                }
+                Err(RecvError::Timeout) => on_window(),
                 ready => return ready,
             }
         }
+        self.busy_poll_counts.windows += 1;
         loop {
             match self.poll(Duration::ZERO) {
                 Err(RecvError::Timeout) => {}
-                ready => {
+                Ok(()) => {
                     self.busy_poll_counts.caught += 1;
-                    return ready;
+                    return Ok(());
                 }
+                error => return error,
             }
             let now = Instant::now();
             if now >= until {
