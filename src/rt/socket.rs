@@ -24,8 +24,8 @@
 //!
 //! [`FriSocket::recv`] is a `ppoll` (or, busy-polling, a run of them with a zero timeout and
 //! the clock's vDSO reads) and a `recvfrom`, [`FriSocket::send_to`] one `sendto`; both
-//! allocate nothing and return `Copy` errors. `recv` blocks up to the receive timeout; `send_to` never blocks (`MSG_DONTWAIT`: a full send queue is
-//! [`SendError::WouldBlock`]).
+//! allocate nothing and return `Copy` errors. `recv` blocks up to the receive timeout;
+//! `send_to` never blocks (`MSG_DONTWAIT`: a full send queue is [`SendError::WouldBlock`]).
 
 use super::{ConfigError, Errno};
 use serde::{Deserialize, Serialize};
