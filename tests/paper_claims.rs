@@ -96,6 +96,36 @@ fn lwr_exp1_gamma_helps_the_lower_levels_only() {
     assert!(diff <= 0.01 * max, "level 1 differs by {diff:e} (max error {max:e})");
 }
 
+/// Experiment #2 as the paper ran it, moving: every run follows experiment #1's motion at
+/// half its speed, and while the TCP wrench acts (1–3 s) it, not the motion, makes level 1's
+/// energy (case 1's peak at least ten times the undisturbed run's). A speed above 1 or not a
+/// number is refused.
+#[test]
+fn lwr_exp2_moves_slowly_and_the_disturbance_dominates() {
+    let setup = setup();
+    let runs = paper::lwr_exp2(&setup, false, 3.5, paper::LWR_EXP2_SPEED).unwrap();
+    let labels: Vec<&str> = runs.iter().map(|r| r.label.as_str()).collect();
+    assert_eq!(labels, ["case 1", "case 2", "case 1 undisturbed"]);
+    for r in &runs {
+        let moved = r.trajectory.at(2.0).x[0] - r.trajectory.base.x[0];
+        // 0.10 m · sin(2π · 2 s / 10 s)
+        assert!((moved - 0.1 * (0.4 * std::f64::consts::PI).sin()).abs() < 1e-12, "{moved}");
+    }
+    let report = Report::simulate("lwr-exp2", runs).unwrap();
+    let window = &report.window_peaks()[0];
+    assert_eq!((window.start, window.end), (1.0, 3.0));
+    let peak = |label: &str| &window.peak_energy.iter().find(|(l, _)| l == label).unwrap().1;
+    let (disturbed, undisturbed) = (peak("case 1")[0], peak("case 1 undisturbed")[0]);
+    assert!(
+        undisturbed > 0.0 && disturbed > 10.0 * undisturbed,
+        "level 1 peak {disturbed:e} J disturbed, {undisturbed:e} J undisturbed"
+    );
+    for bad in [1.5, -0.1, f64::NAN] {
+        let e = paper::lwr_exp2(&setup, false, 3.5, bad).expect_err("refused").to_string();
+        assert!(e.contains("speed") && e.contains("0..=1"), "{e}");
+    }
+}
+
 /// The strict hierarchy in the closed loop with the true velocities: level 1's error trace
 /// is the same with and without γ to the step's round-off, while level 2's differs.
 #[test]

@@ -39,6 +39,10 @@ pub struct PaperArgs {
     /// as the simulated KRC) instead of the rigid one.
     #[arg(long)]
     pub flexible: bool,
+    /// `lwr-exp2`: experiment #1's motion runs at this fraction of its speed, 0..=1, while
+    /// the disturbances act (0 holds the start pose; default 0.5: the paper moved slowly).
+    #[arg(long)]
+    pub speed: Option<f64>,
     /// Plant RK4 sub-steps per control period.
     #[arg(long, default_value_t = 1)]
     pub substeps: usize,
@@ -60,7 +64,7 @@ pub enum Scenario {
     Montecarlo,
     /// Experiment #1 on the LWR: tracking, with and without the γ terms (Figs. 18, 19).
     LwrExp1,
-    /// Experiment #2 on the LWR: disturbances while holding (Fig. 20).
+    /// Experiment #2 on the LWR: disturbances while moving slowly (Fig. 20).
     LwrExp2,
     /// Experiment #1 on the flexible LWR as its parameters vary, one at a time and in a
     /// Monte Carlo (`--shard I/N` for a part of it).
@@ -81,6 +85,19 @@ fn print_summaries<'a>(runs: impl IntoIterator<Item = &'a crate::paper::RunSumma
             );
         }
         println!("  max |τ| {:.1}", run.max_torque);
+    }
+}
+
+fn print_window_peaks(windows: &[crate::paper::WindowPeaks]) {
+    for w in windows {
+        println!(
+            "peak V [J] while the disturbance of {:.1}-{:.1} s acts, per level",
+            w.start, w.end
+        );
+        for (label, peaks) in &w.peak_energy {
+            let peaks: Vec<String> = peaks.iter().map(|p| format!("{p:>10.3e}")).collect();
+            println!("  {label:<22} {}", peaks.join(" "));
+        }
     }
 }
 
@@ -228,6 +245,7 @@ pub fn paper(args: PaperArgs) -> Result<()> {
         seed,
         mismatch,
         flexible,
+        speed,
         substeps,
         config_dir,
     } = args;
@@ -260,6 +278,9 @@ pub fn paper(args: PaperArgs) -> Result<()> {
     }
     if let Some(n) = draws.filter(|n| !(1..=100_000).contains(n)) {
         return Err(format!("--draws must be 1..=100000, got {n}").into());
+    }
+    if speed.is_some() && scenario != Scenario::LwrExp2 {
+        return Err("--speed is for `lwrd paper lwr-exp2`".into());
     }
     if shard.is_some() && !matches!(scenario, Scenario::Robustness | Scenario::Montecarlo) {
         return Err("--shard is for `lwrd paper robustness` and `lwrd paper montecarlo`".into());
@@ -304,7 +325,12 @@ pub fn paper(args: PaperArgs) -> Result<()> {
             )?,
             Scenario::LwrExp2 => paper::Report::simulate(
                 "lwr-exp2",
-                paper::lwr_exp2(&setup, mismatch, duration.unwrap_or(13.0))?,
+                paper::lwr_exp2(
+                    &setup,
+                    mismatch,
+                    duration.unwrap_or(13.0),
+                    speed.unwrap_or(paper::LWR_EXP2_SPEED),
+                )?,
             )?,
             Scenario::Montecarlo | Scenario::Robustness | Scenario::Merge => {
                 unreachable!("handled above")
@@ -312,6 +338,7 @@ pub fn paper(args: PaperArgs) -> Result<()> {
         };
         paper::write_report(&report, &dir)?;
         print_summaries(report.summaries());
+        print_window_peaks(&report.window_peaks());
     }
     println!("wrote {} in {:.1} s", dir.display(), started.elapsed().as_secs_f64());
     Ok(())

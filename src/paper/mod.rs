@@ -15,7 +15,9 @@ pub mod robustness;
 mod run;
 mod trajectory;
 
-pub use lwr::{exp1 as lwr_exp1, exp2 as lwr_exp2, exp2_loads as lwr_exp2_loads};
+pub use lwr::{
+    EXP2_SPEED as LWR_EXP2_SPEED, exp1 as lwr_exp1, exp2 as lwr_exp2, exp2_loads as lwr_exp2_loads,
+};
 pub use output::{
     DRAWS_FILE, Draw, MonteCarloDraws, MonteCarloPlan, MonteCarloReport, MonteCarloSummary, Report,
     WindowPeaks, montecarlo, read_draws, read_study, write_montecarlo, write_report,
