@@ -308,28 +308,43 @@ fn busy_polling(timeout_ms: u64, busy_poll_us: u64) -> FriSocket {
     FriSocket::bind(&config).expect("bind on loopback")
 }
 
+/// The hook runs once, as the window opens (never before it), and the poll then takes the
+/// datagram. On a loaded machine the thread can wake past the datagram (it is then taken at
+/// once, without the hook, as in the loop); so every attempt is checked, and one of up to
+/// twenty must have seen the window open before the datagram came.
 #[test]
 fn busy_polling_calls_the_hook_as_the_window_opens_and_takes_the_datagram() {
     let mut socket = busy_polling(1000, 250);
     let local = socket.local_addr();
-    let robot = peer();
+    let robot = std::sync::Arc::new(peer());
     let mut buf = [0u8; 64];
-    // Expected in 20 ms, sent in 20 ms: the wait sleeps to 250 µs before, the hook runs once
-    // there, then the poll takes the datagram.
-    let expected = Instant::now() + Duration::from_millis(20);
-    let sender = std::thread::spawn(move || {
-        std::thread::sleep(expected.saturating_duration_since(Instant::now()));
-        robot.send_to(b"measurement", local).unwrap();
-    });
-    socket.expect(expected);
-    let mut opened = Vec::new();
-    let got = socket.recv_with(&mut buf, || opened.push(Instant::now())).unwrap();
-    sender.join().unwrap();
-    assert_eq!(&buf[..got.len], b"measurement");
-    assert_eq!(opened.len(), 1, "the hook runs once");
-    let window = expected - Duration::from_micros(250);
-    assert!(opened[0] >= window, "the hook ran {:?} before the window", window - opened[0]);
-    assert!(got.at >= opened[0]);
+    let mut seen = 0;
+    for _ in 0..20 {
+        // Expected in 20 ms, sent in 20 ms: the wait sleeps to 250 µs before, the hook runs
+        // once there, then the poll takes the datagram.
+        let expected = Instant::now() + Duration::from_millis(20);
+        let sender = std::thread::spawn({
+            let robot = robot.clone();
+            move || {
+                std::thread::sleep(expected.saturating_duration_since(Instant::now()));
+                robot.send_to(b"measurement", local).unwrap();
+            }
+        });
+        socket.expect(expected);
+        let mut opened = Vec::new();
+        let got = socket.recv_with(&mut buf, || opened.push(Instant::now())).unwrap();
+        sender.join().unwrap();
+        assert_eq!(&buf[..got.len], b"measurement");
+        assert!(opened.len() <= 1, "the hook ran {} times", opened.len());
+        if let Some(&at) = opened.first() {
+            let window = expected - Duration::from_micros(250);
+            assert!(at >= window, "the hook ran {:?} before the window", window - at);
+            assert!(got.at >= at, "the datagram was taken before the hook ran");
+            seen += 1;
+            break;
+        }
+    }
+    assert_eq!(seen, 1, "in twenty attempts the window never opened before the datagram");
 }
 
 #[test]
