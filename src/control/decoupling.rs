@@ -1,4 +1,4 @@
-//! The hierarchical decoupling as one block factorisation (`control-law.md` §2–3).
+//! The hierarchical decoupling as one block factorisation (`docs/control-law.md` §2–3).
 //!
 //! With `A = [J_1; …; J_r]` and `G = A M⁻¹ Aᵀ = L D Lᵀ` (`L` block unit lower triangular,
 //! `D` block diagonal):  `B = L⁻¹`, `Λ = D⁻¹`, `J̄ = B A`, `J̄⁻¹ = A⁻¹ L`, `E = Lᵀ`.

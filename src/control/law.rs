@@ -1,7 +1,7 @@
 //! The control step: the hierarchical impedance tracking law (25)–(33) of Dietrich & Ott and
 //! its baseline, feedback linearisation (60), behind one interface.
 //!
-//! Hierarchical law, with `v = B ẋ`, stacked over the levels (`control-law.md` §5):
+//! Hierarchical law, with `v = B ẋ`, stacked over the levels (`docs/control-law.md` §5):
 //!
 //! ```text
 //! τ   = g + τ_μ + J̄ᵀ F

@@ -1,5 +1,5 @@
 //! Joint velocity from measured positions: FRI 1.x sends positions only, so the daemon
-//! differentiates them (`control-law.md` §9).
+//! differentiates them (`docs/control-law.md` §9).
 //!
 //! See [`VelocityEstimator`] for the estimate and the lag it introduces.
 

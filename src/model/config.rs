@@ -67,7 +67,7 @@ pub struct ModelConfig {
     /// Gravity [m/s²] in `base`.
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 3],
-    /// Reflected rotor inertia per joint (`control-law.md` §10).
+    /// Reflected rotor inertia per joint (`docs/control-law.md` §10).
     #[serde(default)]
     pub armature: Armature,
     /// An optional payload.

@@ -18,7 +18,7 @@
 //!   because a URDF does not carry it (the planar robot of the paper uses `(0, −9.81, 0)`).
 //!   `g(q) = ∂V/∂q` is the torque that holds the robot still against gravity.
 //! - **Dynamics**: `M(q) q̈ + C(q, q̇) q̇ + g(q) = τ`, with `C` the Christoffel-consistent
-//!   Coriolis matrix (`Ṁ = C + Cᵀ`, `control-law.md` §4) and `M` including the per-joint
+//!   Coriolis matrix (`Ṁ = C + Cᵀ`, `docs/control-law.md` §4) and `M` including the per-joint
 //!   reflected rotor inertia (armature) on its diagonal.
 //!
 //! # Real-time
