@@ -141,5 +141,56 @@ fn the_study_finds_the_nominal_robot_tracking_and_the_unstable_side() {
     assert!(no_armature["check_margin"].is_null(), "{no_armature}");
     let armature = row("assumed armature", 0.01);
     assert!(armature["check_margin"].as_f64().unwrap() >= 1.0, "{armature}");
+    // The flexible check sees what the rigid one cannot: the slow torque loop and the
+    // armature of 0.003 that the rigid check passes; it passes the nominal robot, and it
+    // never says stable where the flexible simulation failed.
+    let flexible = |r: &serde_json::Value| r["flexible_margin"].as_f64().unwrap();
+    assert!(flexible(&nominal) >= 1.0, "{nominal}");
+    let small = row("assumed armature", 0.003);
+    assert!(small["check_margin"].as_f64().unwrap() >= 1.0, "{small}");
+    for unstable in [&no_loop, &row("torque gain", 0.5), &small, &no_armature] {
+        assert!(flexible(unstable) < 1.0, "{unstable}");
+    }
+    assert_eq!(summary["flexible_disagreements"], serde_json::json!([]), "{summary}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The flexible check's linearisation against the nonlinear simulation it stands for: with
+/// no torque feedback (k_T = 0) the check finds a pole of magnitude ρ > 1 at the start
+/// pose; the simulated arm held there from a push of 1 µrad per joint grows by ρ per period
+/// (the growth of its largest deviation from 0.5 s to 1.5 s within 2 % of ρ¹⁰⁰⁰'s: measured
+/// e^4.978 against e^4.961).
+#[test]
+fn the_flexible_checks_unstable_pole_is_the_simulations_growth() {
+    use lwrd::paper::{Profile, Setup, robustness};
+    let setup = Setup::new(&common::repo_path("config")).unwrap();
+    let point = robustness::Point { torque_gain: 0.0, ..robustness::Point::NOMINAL };
+    let plan = robustness::Plan { draws: 1, seed: 1, duration: 1.6 };
+    let mut run = robustness::case_run(&setup, &plan, &point).unwrap();
+    let check = robustness::flexible_check(&run).expect("linearised");
+    assert!(check.spectral_radius > 1.0 && check.gain_margin < 1.0, "{check:?}");
+    run.trajectory.rows = [Profile::Hold; 7];
+    run.record = true;
+    let q0 = *run.plant.q();
+    run.plant.set_state(q0.add_scalar(1e-6), nalgebra::SVector::zeros()).unwrap();
+    let trace = run.simulate().unwrap().trace;
+    // The largest deviation over 50 ms around t (a few periods of the growing mode).
+    let amplitude = |t: f64| {
+        trace
+            .t
+            .iter()
+            .zip(&trace.q)
+            .filter(|(s, _)| (**s - t).abs() <= 0.025)
+            .map(|(_, q)| q.iter().zip(q0.iter()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max))
+            .fold(0.0, f64::max)
+    };
+    let simulated = (amplitude(1.5) / amplitude(0.5)).ln();
+    let predicted = 1000.0 * check.spectral_radius.ln();
+    assert!(
+        (simulated - predicted).abs() <= 0.02 * predicted,
+        "growth over 1 s: simulated e^{simulated:.3}, the pole's e^{predicted:.3} \
+         (amplitudes {:e}, {:e} rad)",
+        amplitude(0.5),
+        amplitude(1.5)
+    );
 }

@@ -189,7 +189,7 @@ fn print_robustness(summary: &crate::paper::robustness::Summary) {
         for r in &f.rows {
             let errors: Vec<String> = r.max_error.iter().map(|e| format!("{e:9.3e}")).collect();
             println!(
-                "    {:>10}  {:<8} errors {}  check margin {:>8}{}",
+                "    {:>10}  {:<8} errors {}  check margin {:>8}  flexible {:>8}{}",
                 fmt(r.value),
                 match (r.stable, r.tracks) {
                     (true, true) => "tracks",
@@ -198,6 +198,7 @@ fn print_robustness(summary: &crate::paper::robustness::Summary) {
                 },
                 errors.join(" "),
                 r.check_margin.map_or("singular".to_owned(), |m| format!("{m:.3}")),
+                r.flexible_margin.map_or("none".to_owned(), |m| format!("{m:.3}")),
                 r.failure.as_ref().map_or(String::new(), |f| format!("  ({f})"))
             );
         }
@@ -226,6 +227,16 @@ fn print_robustness(summary: &crate::paper::robustness::Summary) {
             String::new()
         } else {
             format!(": {:?}", summary.disagreements)
+        }
+    );
+    println!(
+        "the flexible check (springs and torque loop, linearised at rest) said stable where \
+         the flexible simulation failed in {} case(s){}",
+        summary.flexible_disagreements.len(),
+        if summary.flexible_disagreements.is_empty() {
+            String::new()
+        } else {
+            format!(": {:?}", summary.flexible_disagreements)
         }
     );
 }

@@ -10,7 +10,9 @@
 //! [`STABLE_BOUND`], *tracking* when also under [`ERROR_BOUND`]. Beside it, the sampled-data
 //! gain check ([`GainCheck`]) of the controller's own (rigid) model at the start pose with
 //! the case's period, latency and filter, margin 1: where the check says stable and the
-//! simulation does not, the case counts as a disagreement.
+//! simulation does not, the case counts as a disagreement. And the flexible check
+//! ([`flexible_margin`]): the case's whole loop, springs and torque loop included,
+//! linearised at rest at the start pose; its disagreements are counted apart.
 //!
 //! The cases are numbered (the one-at-a-time cases first, then the draws), and a draw
 //! depends only on the seed and its number, so a study splits into shards (`--shard I/N`
@@ -19,13 +21,15 @@
 //! alone.
 
 use super::lwr::exp1;
-use super::run::{Drive, Measurement};
+use super::run::{Drive, Measurement, Run};
 use super::{PaperError, Setup};
 use crate::control::{Controller, GainCheck, SampledData};
 use crate::model::{LWR_Q0, Payload};
 use crate::sim::krc::{KrcConfig, PerJoint, TorqueLoopConfig};
 use crate::sim::peer::ElasticConfig;
-use crate::sim::{ELASTIC_STEP, ElasticJoints, Plant};
+use crate::sim::{
+    ELASTIC_STEP, ElasticJoints, FlexibleLoop, FlexibleMargin, Plant, flexible_margin,
+};
 use nalgebra::{Matrix3, SVector, Vector3};
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
@@ -160,12 +164,21 @@ pub struct Row {
     /// (`controller.min_pivot`: the daemon would fault there at once, and the check has no
     /// level to judge) — with no armature, level 2's pivot ratio there is 9.2e-3.
     pub check_margin: Option<f64>,
+    /// The flexible loop's margin at the start pose ([`crate::sim::flexible_margin`]: the
+    /// loop of this case linearised at rest, springs and torque loop included); `None`
+    /// where it cannot be linearised.
+    pub flexible_margin: Option<f64>,
 }
 
 impl Row {
     /// The check says stable (margin ≥ 1) where the flexible simulation does not.
     pub fn disagrees(&self) -> bool {
         self.check_margin.is_some_and(|m| m >= 1.0) && !self.stable
+    }
+
+    /// The flexible check says stable (margin ≥ 1) where the flexible simulation does not.
+    pub fn flexible_disagrees(&self) -> bool {
+        self.flexible_margin.is_some_and(|m| m >= 1.0) && !self.stable
     }
 }
 
@@ -328,6 +341,50 @@ pub fn flexible_robot(
     Ok((plant, Drive { control: spec.controller(&joints)?, ticks }))
 }
 
+/// Case `point`'s closed loop: experiment #1 with Table III on the flexible robot, the
+/// controller assuming the case's armature, for `plan.duration`.
+///
+/// # Errors
+/// A configuration file that does not load or a parameter the plant refuses.
+pub fn case_run(setup: &Setup, plan: &Plan, point: &Point) -> Result<Run<7>, PaperError> {
+    let period = f64::from(point.period_ms) * 1e-3;
+    let mut run = exp1(setup, false, plan.duration)?.swap_remove(0);
+    // The controller: Table III on the shipped model with the armature it assumes.
+    let mut model = setup.lwr_model("model-lwr.toml")?;
+    model.set_armature([point.armature; 7])?;
+    let hierarchy = setup.hierarchy("hierarchy-lwr.toml", &model)?;
+    let mut controller = Controller::new(model, hierarchy, run.controller.law());
+    run.trajectory.base = controller.hold(&SVector::from(LWR_Q0));
+    run.controller = controller;
+    let (plant, drive) = flexible_robot(setup, point, period)?;
+    run.drive = Some(drive);
+    run.plant = plant;
+    run.period = period;
+    run.delay = point.delay;
+    run.measurement = Measurement::Robot { cutoff_hz: point.cutoff_hz, noise_std: point.noise_std };
+    run.record = false;
+    Ok(run)
+}
+
+/// The flexible check of `run` (a [`case_run`], or any run on the flexible robot) at the
+/// start pose: its loop, springs and
+/// torque loop included, linearised at rest ([`flexible_margin`]); `None` where it cannot
+/// be linearised.
+pub fn flexible_check(run: &Run<7>) -> Option<FlexibleMargin> {
+    let drive = run.drive.as_ref()?;
+    let sampling = FlexibleLoop {
+        period: run.period,
+        ticks: drive.ticks,
+        delay: run.delay,
+        velocity_cutoff_hz: match run.measurement {
+            Measurement::Robot { cutoff_hz, .. } => cutoff_hz,
+            Measurement::Ideal => None,
+        },
+    };
+    flexible_margin(&run.plant, &drive.control, &run.controller, &sampling, &SVector::from(LWR_Q0))
+        .ok()
+}
+
 /// Runs case `point` (number `index`).
 ///
 /// # Errors
@@ -341,21 +398,7 @@ pub fn run_case(
     point: Point,
 ) -> Result<Row, PaperError> {
     let period = f64::from(point.period_ms) * 1e-3;
-    let mut run = exp1(setup, false, plan.duration)?.swap_remove(0);
-    // The controller: Table III on the shipped model with the armature it assumes.
-    let mut model = setup.lwr_model("model-lwr.toml")?;
-    model.set_armature([point.armature; 7])?;
-    let hierarchy = setup.hierarchy("hierarchy-lwr.toml", &model)?;
-    let mut controller = Controller::new(model, hierarchy, run.controller.law());
-    run.trajectory.base = controller.hold(&SVector::from(LWR_Q0));
-    run.controller = controller;
-    let (plant, drive) = flexible_robot(setup, &point, period)?;
-    run.drive = Some(drive);
-    run.plant = plant;
-    run.period = period;
-    run.delay = point.delay;
-    run.measurement = Measurement::Robot { cutoff_hz: point.cutoff_hz, noise_std: point.noise_std };
-    run.record = false;
+    let mut run = case_run(setup, plan, &point)?;
     run.label = format!("case {index}");
     // The check of the controller's own model.
     let latency = if point.delay > 0 { period } else { SampledData::DEFAULT_LATENCY.min(period) };
@@ -368,6 +411,7 @@ pub fn run_case(
         &[SVector::from(LWR_Q0)],
     );
     let check_margin = check.worst().map(|l| l.margin);
+    let flexible_margin = flexible_check(&run).map(|m| m.gain_margin);
     let (stable, tracks, failure, max_error, max_torque) = match run.simulate() {
         Ok(outcome) => {
             let errors: Vec<f64> = outcome.summary.levels.iter().map(|l| l.max_error).collect();
@@ -405,6 +449,7 @@ pub fn run_case(
         max_error,
         max_torque,
         check_margin,
+        flexible_margin,
     })
 }
 
@@ -489,6 +534,8 @@ pub struct Summary {
     pub montecarlo: DrawSummary,
     /// Cases where the sampled-data check said stable and the flexible simulation did not.
     pub disagreements: Vec<usize>,
+    /// Cases where the flexible check said stable and the flexible simulation did not.
+    pub flexible_disagreements: Vec<usize>,
 }
 
 impl Study {
@@ -568,6 +615,14 @@ impl Study {
             max_error: (0..3).map(|i| level(i).1).collect(),
         };
         let disagreements = self.rows.iter().filter(|r| r.disagrees()).map(|r| r.index).collect();
-        Ok(Summary { plan: self.plan.clone(), factors, montecarlo, disagreements })
+        let flexible_disagreements =
+            self.rows.iter().filter(|r| r.flexible_disagrees()).map(|r| r.index).collect();
+        Ok(Summary {
+            plan: self.plan.clone(),
+            factors,
+            montecarlo,
+            disagreements,
+            flexible_disagreements,
+        })
     }
 }

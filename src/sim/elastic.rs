@@ -142,6 +142,11 @@ impl<const N: usize> TorqueLoop<N> {
 }
 
 impl<const N: usize> TorqueController<N> {
+    /// Its gains: the inertia scaling `S = B / B_θ` and the rate gain `k_s` \[s\] per joint.
+    pub fn gains(&self) -> (SVector<f64, N>, SVector<f64, N>) {
+        (self.scale, self.rate_gain)
+    }
+
     /// The motor torque `τ_m` [N·m] for the desired joint torque `tau_d`, the sensor's
     /// `tau_j` and its rate `dtau_j` [N·m/s].
     ///

@@ -17,6 +17,8 @@
 //!   its reactions, the drives. Deterministic.
 //! - [`FaultInjector`] ([`faults`]): loss, bursts, delay, duplication, reordering,
 //!   corruption and network cuts on the datagram streams, seeded.
+//! - [`flexible_margin`] ([`linear`]): the closed loop of the law on elastic joints behind
+//!   the torque loop, linearised at rest, and its gain margin.
 //! - [`peer`]: `lwrd sim-peer`, the emulator behind a UDP socket with a real-time or a
 //!   lockstep clock, configured by `config/sim.toml`.
 //!
@@ -47,6 +49,7 @@ pub mod elastic;
 pub mod faults;
 mod friction;
 pub mod krc;
+pub mod linear;
 mod load;
 pub mod peer;
 mod plant;
@@ -56,6 +59,7 @@ pub use elastic::{ElasticJoints, TorqueController, TorqueLoop};
 pub use faults::FaultInjector;
 pub use friction::{DEFAULT_COULOMB_VELOCITY, Friction};
 pub use krc::Krc;
+pub use linear::{FlexibleLoop, FlexibleMargin, flexible_margin};
 pub use load::{Load, ScheduledLoad};
 pub use plant::{DEFAULT_SUBSTEPS, ELASTIC_STEP, Plant};
 pub use sensor::{Sensor, SensorConfig};
@@ -206,5 +210,11 @@ pub enum SimError {
         noise_std: f64,
         /// Quantisation step given \[rad\].
         quantum: f64,
+    },
+    /// The flexible loop cannot be linearised at the pose ([`linear`]).
+    #[error("the flexible loop cannot be linearised: {reason}")]
+    BadLinearisation {
+        /// What was wrong.
+        reason: &'static str,
     },
 }
