@@ -17,9 +17,24 @@ fn text(out: &[u8]) -> String {
     String::from_utf8_lossy(out).into_owned()
 }
 
+/// On a machine busy with other work the simulated KRC can fault the bench (it is a real-time
+/// loop: check 7, commands missing, when the daemon's answers come late), which the bench
+/// reports and exits non-zero, as it should; up to three runs are made for one without a
+/// fault. Any other failure fails at once.
+fn bench_without_a_krc_fault() -> Output {
+    for _ in 0..2 {
+        let out = lwrd(&["bench", "loop", "--baseline", "--seconds", "1", "--json"]);
+        if out.status.success() || !text(&out.stderr).contains("a fault while") {
+            return out;
+        }
+        eprintln!("the bench faulted (a loaded machine): {}", text(&out.stderr));
+    }
+    lwrd(&["bench", "loop", "--baseline", "--seconds", "1", "--json"])
+}
+
 #[test]
 fn the_baseline_reports_the_echo_the_daemon_the_hot_step_and_their_ratios() {
-    let out = lwrd(&["bench", "loop", "--baseline", "--seconds", "1", "--json"]);
+    let out = bench_without_a_krc_fault();
     assert!(out.status.success(), "{}{}", text(&out.stdout), text(&out.stderr));
     let b: serde_json::Value = serde_json::from_slice(&out.stdout)
         .unwrap_or_else(|e| panic!("{e}: {}", text(&out.stdout)));

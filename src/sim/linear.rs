@@ -32,10 +32,11 @@
 //! **Margin.** As in the rigid check, the largest factor `g` on the law's stiffness and
 //! damping (not its gravity compensation) with the loop still stable; at most
 //! [`crate::control::MAX_MARGIN`]. A margin below 1 says the loop as configured is unstable
-//! at `q*`.
+//! at `q*`; 0 that no factor down to 10⁻³ is stable (the instability of a slow torque loop
+//! is not one of too much gain: lower gains do not remove it).
 //!
-//! **What it leaves out.** Saturation, friction (the study's robots have none), the
-//! positions' `f32` rounding and noise, the motion (it is an analysis at rest; a trajectory
+//! **What it leaves out.** Saturation, friction (the study's robots have none), a latency
+//! shorter than a period, the positions' `f32` rounding and noise, the motion (it is an analysis at rest; a trajectory
 //! changes `M` and `G` along the way, so check the poses it visits), and the model error of
 //! a wrong gravity model beyond its Jacobian.
 
@@ -54,7 +55,9 @@ pub struct FlexibleLoop {
     pub period: f64,
     /// The torque loop's ticks per control period (≥ 1).
     pub ticks: usize,
-    /// Whole cycles between a measurement and its torque (0: the next period).
+    /// Whole cycles of command delay (0: the torque computed from a measurement acts at
+    /// once, over the period that measurement starts; a latency within the period is left
+    /// out).
     pub delay: usize,
     /// The velocity low-pass's cutoff \[Hz\] (`None`: plain differences).
     pub velocity_cutoff_hz: Option<f64>,
