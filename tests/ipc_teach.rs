@@ -212,12 +212,17 @@ fn a_taught_motion_yields_to_the_hand_replays_within_its_path_and_holds_where_le
         })
         .fold(0.0, f64::max);
     eprintln!("replay: path deviation {deviation:.2e} rad over a span of {span:.3} rad");
-    // Points every 50 ms from 0, and the last one at the end of the recording.
+    // Points every 50 ms from 0, and the last one at the end of the recording: a last
+    // segment under 25 ms joins the one before it, so the last spacing is in [20, 60] ms.
     let times: Vec<f64> = points.iter().map(|p| p["t"].as_f64().unwrap()).collect();
     let last = times.len() - 1;
     for (k, w) in times.windows(2).enumerate() {
         let dt = w[1] - w[0];
-        let ok = if k + 1 < last { (dt - 0.05).abs() < 1e-9 } else { dt > 0.0 && dt < 0.05 + 1e-9 };
+        let ok = if k + 1 < last {
+            (dt - 0.05).abs() < 1e-9
+        } else {
+            dt > 0.02 - 1e-9 && dt < 0.06 + 1e-9
+        };
         assert!(ok, "points every 50 ms: {dt} s between points {k} and {}", k + 1);
     }
     assert!(

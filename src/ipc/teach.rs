@@ -94,7 +94,9 @@ impl Taught {
     /// The smoothed motion as a joint-space trajectory document (`{"version": 1, "points":
     /// [{"t", "q"}, …]}`, the model's joint order, velocities by the velocity rule), its
     /// points every [`MIN_POINT_SPACING`] — more apart if that would give more than
-    /// `max_points` — and at the last sample; `None` with fewer than two samples.
+    /// `max_points` — and at the last sample; a last segment shorter than half the spacing
+    /// is merged into the one before it (so the last spacing is between half and one and a
+    /// half times the others); `None` with fewer than two samples.
     pub fn document(&self, max_points: usize) -> Option<Value> {
         let smooth = self.smoothed();
         let n = smooth.len();
@@ -153,6 +155,24 @@ mod tests {
         // Few points allowed: spaced further apart, the last one kept.
         let doc = taught.document(5).unwrap();
         assert_eq!(doc["points"].as_array().unwrap().len(), 5);
+        // A last segment shorter than half the spacing joins the one before it; a longer one
+        // stays its own.
+        for (extra, last_gap) in [(1, 0.06), (2, 0.02), (4, 0.04)] {
+            let mut longer = Taught::new();
+            for c in 0..=(1000 + 10 * extra) {
+                longer.push(&record(3.0 + c as f64 * 1e-3, 0.1));
+            }
+            let doc = longer.document(10_000).unwrap();
+            let t: Vec<f64> = doc["points"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| p["t"].as_f64().unwrap())
+                .collect();
+            let gap = t[t.len() - 1] - t[t.len() - 2];
+            assert!((gap - last_gap).abs() < 1e-9, "{extra} more samples: last gap {gap} s");
+            assert!((t[t.len() - 1] - longer.duration()).abs() < 1e-12);
+        }
     }
 
     /// Records outside `Running` are not sampled; sampling stops at the bound.
