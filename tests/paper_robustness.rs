@@ -194,3 +194,42 @@ fn the_flexible_checks_unstable_pole_is_the_simulations_growth() {
         amplitude(1.5)
     );
 }
+
+/// The flexible check refuses a sampling outside its bounds, naming it, and accepts the
+/// bounds themselves.
+#[test]
+fn the_flexible_check_refuses_a_sampling_out_of_bounds() {
+    use lwrd::paper::{Setup, robustness};
+    use lwrd::sim::{FlexibleLoop, SimError, flexible_margin};
+    let setup = Setup::new(&common::repo_path("config")).unwrap();
+    let plan = robustness::Plan { draws: 1, seed: 1, duration: 0.1 };
+    let run = robustness::case_run(&setup, &plan, &robustness::Point::NOMINAL).unwrap();
+    let drive = run.drive.as_ref().unwrap();
+    let q = *run.plant.q();
+    let nominal = FlexibleLoop { period: 1e-3, ticks: 3, delay: 0, velocity_cutoff_hz: None };
+    let check =
+        |s: FlexibleLoop| flexible_margin(&run.plant, &drive.control, &run.controller, &s, &q);
+    for (sampling, word) in [
+        (FlexibleLoop { period: 0.0, ..nominal }, "period"),
+        (FlexibleLoop { period: -1e-3, ..nominal }, "period"),
+        (FlexibleLoop { period: 1e308, ..nominal }, "period"),
+        (FlexibleLoop { period: f64::NAN, ..nominal }, "period"),
+        (FlexibleLoop { ticks: 0, ..nominal }, "ticks"),
+        (FlexibleLoop { ticks: FlexibleLoop::MAX_TICKS + 1, ..nominal }, "ticks"),
+        (FlexibleLoop { delay: FlexibleLoop::MAX_DELAY + 1, ..nominal }, "delay"),
+        (FlexibleLoop { velocity_cutoff_hz: Some(0.0), ..nominal }, "cutoff"),
+        (FlexibleLoop { velocity_cutoff_hz: Some(f64::INFINITY), ..nominal }, "cutoff"),
+        (FlexibleLoop { velocity_cutoff_hz: Some(f64::NAN), ..nominal }, "cutoff"),
+    ] {
+        match check(sampling) {
+            Err(SimError::BadLinearisation { reason }) => {
+                assert!(reason.contains(word), "{sampling:?}: {reason}")
+            }
+            other => panic!("{sampling:?} accepted: {other:?}"),
+        }
+    }
+    let margin = check(nominal).unwrap();
+    assert!(margin.spectral_radius < 1.0 && margin.gain_margin > 1.0, "{margin:?}");
+    let at_bounds = FlexibleLoop { delay: FlexibleLoop::MAX_DELAY, ..nominal };
+    assert!(check(at_bounds).is_ok());
+}

@@ -678,26 +678,11 @@ impl FriSocket {
 
     /// One `ppoll(2)` of the socket for reading, up to `timeout`.
     fn poll(&self, timeout: Duration) -> Result<(), RecvError> {
-        let mut fd = libc::pollfd {
-            fd: std::os::fd::AsRawFd::as_raw_fd(&self.socket),
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        let timeout = libc::timespec {
-            tv_sec: timeout.as_secs() as libc::time_t,
-            tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
-        };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
-        match unsafe { libc::ppoll(&mut fd, 1, &timeout, std::ptr::null()) } {
-            0 => Err(RecvError::Timeout),
-            r if r < 0 => {
-                let e = std::io::Error::last_os_error();
-                Err(match e.kind() {
-                    ErrorKind::Interrupted => RecvError::Interrupted,
-                    _ => RecvError::Io { errno: Errno::of(&e) },
-                })
-            }
-            _ => Ok(()),
+        match wait_readable(&self.socket, timeout) {
+            Ok(true) => Ok(()),
+            Ok(false) => Err(RecvError::Timeout),
+            Err(e) if e.kind() == ErrorKind::Interrupted => Err(RecvError::Interrupted),
+            Err(e) => Err(RecvError::Io { errno: Errno::of(&e) }),
         }
     }
 
@@ -719,5 +704,28 @@ impl FriSocket {
             Err(e) if e.kind() == ErrorKind::WouldBlock => Err(SendError::WouldBlock { to }),
             Err(e) => Err(SendError::Io { to, errno: Errno::of(&e) }),
         }
+    }
+}
+
+/// Waits with one `ppoll(2)` up to `timeout` (to the nanosecond: a high-resolution timer,
+/// unlike `SO_RCVTIMEO`'s scheduler ticks) until `fd` is readable: `Ok(true)` when it is,
+/// `Ok(false)` on timeout.
+///
+/// # Errors
+/// The `ppoll` error, `ErrorKind::Interrupted` for a signal.
+///
+/// # Real-time
+/// One syscall; no allocation.
+pub fn wait_readable(fd: &impl std::os::fd::AsRawFd, timeout: Duration) -> std::io::Result<bool> {
+    let mut fd = libc::pollfd { fd: fd.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+    let timeout = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+    match unsafe { libc::ppoll(&mut fd, 1, &timeout, std::ptr::null()) } {
+        0 => Ok(false),
+        r if r < 0 => Err(std::io::Error::last_os_error()),
+        _ => Ok(true),
     }
 }

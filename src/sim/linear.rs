@@ -51,16 +51,27 @@ use nalgebra::{DMatrix, SMatrix, SVector};
 /// cycles of command delay and the velocity estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FlexibleLoop {
-    /// The control period `T` \[s\].
+    /// The control period `T` \[s\], in `(0, MAX_PERIOD]`.
     pub period: f64,
-    /// The torque loop's ticks per control period (≥ 1).
+    /// The torque loop's ticks per control period, in `1..=MAX_TICKS`.
     pub ticks: usize,
-    /// Whole cycles of command delay (0: the torque computed from a measurement acts at
-    /// once, over the period that measurement starts; a latency within the period is left
-    /// out).
+    /// Whole cycles of command delay, at most `MAX_DELAY` (0: the torque computed from a
+    /// measurement acts at once, over the period that measurement starts; a latency within
+    /// the period is left out).
     pub delay: usize,
-    /// The velocity low-pass's cutoff \[Hz\] (`None`: plain differences).
+    /// The velocity low-pass's cutoff \[Hz\], finite and above 0 (`None`: plain
+    /// differences).
     pub velocity_cutoff_hz: Option<f64>,
+}
+
+impl FlexibleLoop {
+    /// The longest control period \[s\]: FRI's slowest rate is 10 Hz.
+    pub const MAX_PERIOD: f64 = 0.1;
+    /// The most torque-loop ticks per period (the matrix exponential is taken once, the
+    /// ticks are products; 100 at 1 ms is a 100 kHz loop).
+    pub const MAX_TICKS: usize = 100;
+    /// The most whole cycles of delay (each adds `N` states to the map).
+    pub const MAX_DELAY: usize = 10;
 }
 
 /// What the check found at one pose.
@@ -119,8 +130,17 @@ impl Linearised {
         q: &SVector<f64, N>,
     ) -> Result<Self, SimError> {
         let bad = |reason: &'static str| SimError::BadLinearisation { reason };
-        if !(sampling.period.is_finite() && sampling.period > 0.0 && sampling.ticks >= 1) {
-            return Err(bad("the period must be > 0 s with at least one tick"));
+        if !(sampling.period > 0.0 && sampling.period <= FlexibleLoop::MAX_PERIOD) {
+            return Err(bad("the period must be in (0, 0.1] s"));
+        }
+        if !(1..=FlexibleLoop::MAX_TICKS).contains(&sampling.ticks) {
+            return Err(bad("the torque loop's ticks per period must be in 1..=100"));
+        }
+        if sampling.delay > FlexibleLoop::MAX_DELAY {
+            return Err(bad("the delay must be at most 10 cycles"));
+        }
+        if sampling.velocity_cutoff_hz.is_some_and(|f| !(f.is_finite() && f > 0.0)) {
+            return Err(bad("the velocity cutoff must be finite and above 0 Hz"));
         }
         let n = N;
         // The law's Jacobians at rest at q, the desired values held there.

@@ -987,26 +987,17 @@ impl Peer {
         // SO_RCVTIMEO counts in scheduler ticks (4 ms at HZ = 250), far too coarse for a
         // 1 ms cycle: wait with ppoll(2), whose timeout is a high-resolution timer, then read.
         let timeout = timeout.max(Duration::from_micros(1));
-        let mut fd = libc::pollfd {
-            fd: std::os::fd::AsRawFd::as_raw_fd(&self.socket),
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        let ts = libc::timespec {
-            tv_sec: timeout.as_secs() as libc::time_t,
-            tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
-        };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
-        let ready = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
-        if ready == 0 {
-            return Ok(None);
-        }
-        if ready < 0 {
-            let source = std::io::Error::last_os_error();
-            if source.kind() == ErrorKind::Interrupted {
-                return Ok(None);
+        match crate::rt::socket::wait_readable(&self.socket, timeout) {
+            Ok(true) => {}
+            Ok(false) => return Ok(None),
+            Err(source) if source.kind() == ErrorKind::Interrupted => return Ok(None),
+            Err(source) => {
+                return Err(PeerError::Io {
+                    what: "cannot wait on",
+                    addr: self.config.local,
+                    source,
+                });
             }
-            return Err(PeerError::Io { what: "cannot wait on", addr: self.config.local, source });
         }
         match self.socket.recv_from(buf) {
             Ok((n, from)) if from.ip() == self.config.remote.ip() => {
