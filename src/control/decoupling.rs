@@ -196,19 +196,37 @@ impl<const N: usize> Decoupling<N> {
         coriolis: &SMatrix<f64, N, N>,
         floor: Singularity,
     ) -> bool {
+        // Every product is written in place (`mul_to`): a product returned by value costs a
+        // copy of the matrix on top of its arithmetic. The arithmetic, and so every bit of
+        // the result, is that of the operator form `Ġ = Ȧ Wᵀ + W Ȧᵀ − (W Ṁ) Wᵀ`, … in the
+        // module's equations, evaluated left to right.
         let level_of = hierarchy.level_of();
-        let (a, a_dot) = (self.a, self.a_dot);
         // M is positive definite for any physical model; a deliberately wrong one may not be.
-        let m_inv = match mass_matrix.cholesky() {
+        self.mass_matrix_inverse = match mass_matrix.cholesky() {
             Some(c) => c.inverse(),
             None => mass_matrix.try_inverse().unwrap_or_else(|| SMatrix::repeat(f64::NAN)),
         };
-        self.mass_matrix_inverse = m_inv;
-        let w = a * m_inv;
-        self.g = w * a.transpose();
-        let m_dot = coriolis + coriolis.transpose();
-        let w_adot_t = w * a_dot.transpose();
-        let g_dot = w_adot_t.transpose() + w_adot_t - w * m_dot * w.transpose();
+        let m_inv = &self.mass_matrix_inverse;
+        // Scratch: a transposed operand, a product, a second product.
+        let (mut t, mut x, mut y) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
+        let mut w = SMatrix::zeros();
+        self.a.mul_to(m_inv, &mut w);
+        self.a.transpose_to(&mut t);
+        w.mul_to(&t, &mut self.g);
+        // Ġ = (W Ȧᵀ)ᵀ + W Ȧᵀ − (W Ṁ) Wᵀ, Ṁ = C + Cᵀ.
+        coriolis.transpose_to(&mut t);
+        let m_dot = coriolis + t;
+        self.a_dot.transpose_to(&mut t);
+        w.mul_to(&t, &mut x);
+        w.mul_to(&m_dot, &mut y);
+        w.transpose_to(&mut t);
+        let mut g_dot = SMatrix::zeros();
+        y.mul_to(&t, &mut g_dot);
+        for j in 0..N {
+            for i in 0..N {
+                g_dot[(i, j)] = x[(j, i)] + x[(i, j)] - g_dot[(i, j)];
+            }
+        }
 
         // ḡ_i = tr(G_ii) / m_i for every row of level i.
         let mut scale = SVector::<f64, N>::zeros();
@@ -226,16 +244,17 @@ impl<const N: usize> Decoupling<N> {
             &mut self.pivot_ratios,
         );
         let u = &self.g_factor;
-        let u_inv = u
-            .solve_lower_triangular(&SMatrix::identity())
-            .unwrap_or_else(|| SMatrix::repeat(f64::NAN));
+        let mut u_inv = SMatrix::identity();
+        if !u.solve_lower_triangular_mut(&mut u_inv) {
+            u_inv.fill(f64::NAN);
+        }
         // S = blockdiag(U), S⁻¹ = blockdiag(U⁻¹).
         let mut s = *u;
         let mut s_inv = u_inv;
         hierarchy.keep_block_diagonal(&mut s);
         hierarchy.keep_block_diagonal(&mut s_inv);
-        self.b = s * u_inv;
-        self.l = u * s_inv;
+        s.mul_to(&u_inv, &mut self.b);
+        u.mul_to(&s_inv, &mut self.l);
         // Both are block unit lower triangular by construction: write the structure exactly
         // so that round-off never couples a level to the ones below it.
         for j in 0..N {
@@ -249,11 +268,18 @@ impl<const N: usize> Decoupling<N> {
                 }
             }
         }
-        let d_inv = SMatrix::from_diagonal(&self.pivots.map(|d| 1.0 / d));
-        self.lambda = s_inv.transpose() * d_inv * s_inv;
+        // Λ = (S⁻ᵀ diag(d)⁻¹) S⁻¹: the diagonal factor scales the columns of S⁻ᵀ.
+        s_inv.transpose_to(&mut t);
+        for (j, mut column) in t.column_iter_mut().enumerate() {
+            column *= 1.0 / self.pivots[j];
+        }
+        t.mul_to(&s_inv, &mut self.lambda);
 
-        let h = self.b * g_dot * self.b.transpose();
-        let mut h_lower = h;
+        // H = (B Ġ) Bᵀ, only its strictly block lower part kept: X = lower(H) Λ.
+        self.b.mul_to(&g_dot, &mut x);
+        self.b.transpose_to(&mut t);
+        let mut h_lower = SMatrix::zeros();
+        x.mul_to(&t, &mut h_lower);
         for j in 0..N {
             for i in 0..N {
                 if level_of[i] <= level_of[j] {
@@ -261,12 +287,27 @@ impl<const N: usize> Decoupling<N> {
                 }
             }
         }
-        self.b_dot = -(h_lower * self.lambda) * self.b;
-        self.jbar = self.b * a;
-        self.jbar_dot = self.b_dot * a + self.b * a_dot;
-        self.jbar_inverse = m_inv * self.jbar.transpose() * self.lambda;
+        // Ḃ = −(lower(H) Λ) B.
+        h_lower.mul_to(&self.lambda, &mut x);
+        x.neg_mut();
+        x.mul_to(&self.b, &mut self.b_dot);
+        self.b.mul_to(&self.a, &mut self.jbar);
+        // J̄̇ = Ḃ A + B Ȧ.
+        self.b_dot.mul_to(&self.a, &mut self.jbar_dot);
+        self.b.mul_to(&self.a_dot, &mut x);
+        self.jbar_dot += x;
+        // J̄⁻¹ = (M⁻¹ J̄ᵀ) Λ.
+        self.jbar.transpose_to(&mut t);
+        m_inv.mul_to(&t, &mut x);
+        x.mul_to(&self.lambda, &mut self.jbar_inverse);
+        // μ = ((J̄⁻ᵀ C) J̄⁻¹) − ((Λ J̄̇) J̄⁻¹).
         let p = &self.jbar_inverse;
-        self.mu = p.transpose() * coriolis * p - self.lambda * self.jbar_dot * p;
+        p.transpose_to(&mut t);
+        t.mul_to(coriolis, &mut x);
+        x.mul_to(p, &mut self.mu);
+        self.lambda.mul_to(&self.jbar_dot, &mut x);
+        x.mul_to(p, &mut y);
+        self.mu -= y;
         healthy
     }
 }
