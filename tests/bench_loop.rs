@@ -45,8 +45,8 @@ fn the_baseline_reports_the_echo_the_daemon_the_hot_step_and_their_ratios() {
     assert_eq!(echo["latency"]["count"], echo["cycles"], "{echo}");
     assert!(f(&echo["latency"]["p50_us"]) > 0.0, "{echo}");
     assert!(f(&echo["latency"]["p50_us"]) >= f(&echo["compute"]["p50_us"]), "{echo}");
-    // The hot step: 200 batches.
-    assert_eq!(b["hot_step"]["count"], 200, "{}", b["hot_step"]);
+    // The hot step: 200 batches before, between and after the loops.
+    assert_eq!(b["hot_step"]["count"], 600, "{}", b["hot_step"]);
     assert!(f(&b["hot_step"]["p50_us"]) > 0.0);
     // The daemon held in Running, the law timed in every one of those cycles.
     let running = &b["daemon"]["running"];

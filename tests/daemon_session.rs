@@ -327,7 +327,8 @@ fn the_trajectory_time_stops_at_the_end_of_the_plan() {
 
 #[test]
 fn rehearsing_the_law_between_measurements_changes_no_answer() {
-    // The loop rehearses the law as it wakes to busy-poll: the same measurements must get
+    // The loop rehearses the law as it wakes to busy-poll, and again while it polls: the
+    // same measurements must get
     // the same answers, to the bit, with and without it, through engage, a moving arm, a
     // hold between cycles (new desired values), the stop and monitor mode.
     let mut plain = session();
@@ -355,8 +356,11 @@ fn rehearsing_the_law_between_measurements_changes_no_answer() {
             _ => {}
         }
         let expected = plain.on_measurement(&a.msr(), None).unwrap();
-        rehearsals_with_law += usize::from(rehearsed.law_ran());
-        rehearsed.rehearse();
+        // The loop's window rehearses once or more (every 20 µs of it).
+        for _ in 0..=cycle % 3 {
+            rehearsals_with_law += usize::from(rehearsed.law_ran());
+            rehearsed.rehearse();
+        }
         let got = rehearsed.on_measurement(&b.msr(), None).unwrap();
         let (mut x, mut y) = ([0u8; fri_protocol::CMD_SIZE], [0u8; fri_protocol::CMD_SIZE]);
         expected.encode(&mut x);
@@ -368,6 +372,6 @@ fn rehearsing_the_law_between_measurements_changes_no_answer() {
             (a.state, b.state) = (FriState::Monitor, FriState::Monitor);
         }
     }
-    assert!(rehearsals_with_law > 1000, "the law was rehearsed {rehearsals_with_law} times");
+    assert!(rehearsals_with_law > 2000, "the law was rehearsed {rehearsals_with_law} times");
     assert_eq!(rehearsed.state(), State::Monitoring, "{:?}", rehearsed.fault());
 }

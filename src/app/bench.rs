@@ -23,8 +23,8 @@ pub struct BenchArgs {
     /// Seconds to hold engaged (and, with `--baseline`, to run the echo).
     #[arg(long, default_value_t = 60.0, value_parser = seconds)]
     pub seconds: f64,
-    /// First the hot law step and a bare echo loop in the same invocation, then the
-    /// daemon, and the ratios between them.
+    /// A bare echo loop and the daemon in the same invocation, the hot law step before,
+    /// between and after them, and the ratios.
     #[arg(long)]
     pub baseline: bool,
     /// Print JSON instead of a table.
@@ -413,8 +413,8 @@ fn bench_echo(config: &Config, sim_config: &Path, seconds: f64) -> Result<EchoBe
 
 /// The hot law step: the daemon's controller stepped again and again at `q`, `dq` (holding,
 /// with the criterion benchmark's moving target), in batches of 100; the per-step time of
-/// each of 200 batches, after 2000 steps of warm-up.
-fn hot_step(config: &Config, q: &[f64; N], dq: &[f64; N]) -> Result<Percentiles> {
+/// each of 200 batches, after 2000 steps of warm-up, appended to `batches` \[µs\].
+fn hot_step(config: &Config, q: &[f64; N], dq: &[f64; N], batches: &mut Vec<f64>) -> Result<()> {
     let (_, session) = config.daemon.build()?;
     let mut controller = session.controller().clone();
     let (q, dq) = (SVector::from(*q), SVector::from(*dq));
@@ -434,14 +434,14 @@ fn hot_step(config: &Config, q: &[f64; N], dq: &[f64; N]) -> Result<Percentiles>
     for _ in 0..2000 {
         step();
     }
-    let batches = (0..200).map(|_| {
+    batches.extend((0..200).map(|_| {
         let start = Instant::now();
         for _ in 0..100 {
             step();
         }
         start.elapsed().as_secs_f64() * 1e6 / 100.0
-    });
-    Ok(Percentiles::of(batches.collect::<Vec<_>>()))
+    }));
+    Ok(())
 }
 
 /// One figure of the baseline comparison against its target.
@@ -458,7 +458,7 @@ pub struct Ratio {
 /// `lwrd bench loop --baseline`'s figures, all from one invocation.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct BaselineBench {
-    /// The hot law step at the daemon's last pose (per step, over batches).
+    /// The hot law step (per step, over the batches before, between and after the loops).
     pub hot_step: Percentiles,
     /// The bare echo loop.
     pub echo: EchoBench,
@@ -469,21 +469,32 @@ pub struct BaselineBench {
 }
 
 /// `lwrd bench loop --baseline`: the bare echo for `seconds`, then the daemon for
-/// `seconds`, then the hot law step at the daemon's last pose, and the ratios: in-loop
+/// `seconds`, the hot law step before, between (at the start pose) and after them (at the
+/// daemon's last pose), pooled, and the ratios: in-loop
 /// compute p50 and p99.9 against the hot step (targets 1.5 and 3), the latency's p50 above
 /// the echo's in hot steps (1.5) and its p99.9 against the echo's (1.3).
 ///
 /// # Errors
 /// As [`bench_loop`]; a run that held no cycle.
 pub fn bench_baseline(config: &Config, sim_config: &Path, seconds: f64) -> Result<BaselineBench> {
+    // The hot step before, between and after the two loops, pooled: a VM's speed drifts
+    // (the same criterion benchmark measured 8.0, 5.6 and 4.9 µs a few seconds apart), so
+    // one sample of it at the end could fall on a slow or a fast stretch that the loops'
+    // 20 s did not. The LWR's start pose first (the law's cost does not depend on the
+    // pose away from singularities), the daemon's last pose after.
+    let start = crate::model::LWR_Q0;
+    let mut batches = Vec::with_capacity(600);
+    hot_step(config, &start, &[0.0; N], &mut batches)?;
     let echo = bench_echo(config, sim_config, seconds)?;
+    hot_step(config, &start, &[0.0; N], &mut batches)?;
     let daemon = bench_loop(config, sim_config, seconds)?;
     let Some((q, dq)) = daemon.last else {
         return Err(
             format!("the daemon held no cycle in Running (fault {:?})", daemon.fault).into()
         );
     };
-    let hot = hot_step(config, &q, &dq)?;
+    hot_step(config, &q, &dq, &mut batches)?;
+    let hot = Percentiles::of(batches);
     let (run, step) = (&daemon.running, hot.p50_us);
     let ratios = vec![
         Ratio { name: "compute p50 / hot step p50", value: run.compute.p50_us / step, target: 1.5 },

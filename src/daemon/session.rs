@@ -628,7 +628,7 @@ impl Session {
 
     /// Runs the law again on the last cycle's inputs, if it ran in the last cycle, so that its
     /// code and data are in the caches when the next measurement comes (the loop calls this
-    /// as it wakes to busy-poll, `fri.busy_poll_us`). The law is a function of its inputs:
+    /// as it wakes to busy-poll, `fri.busy_poll_us`, and again every 20 µs of the poll). The law is a function of its inputs:
     /// it leaves the controller as the last cycle left it, and changes nothing else.
     ///
     /// # Real-time

@@ -12,7 +12,11 @@
 //! With `fri.busy_poll_us` = W > 0 and the next datagram's expected arrival given
 //! ([`FriSocket::expect`]), the wait sleeps until W before it, calls the loop's hook there
 //! ([`FriSocket::recv_with`]: the loop rehearses the law, `Session::rehearse`), then polls
-//! without sleeping until W after it, then sleeps again for the rest of the timeout. A CPU
+//! without sleeping until W after it, then sleeps again for the rest of the timeout. While
+//! it polls, the hook runs again every 20 µs up to 20 µs before the expected arrival: the
+//! zero-timeout `ppoll`s in between are system calls that displace the law's working set
+//! (three runs of each, interleaved: the in-loop law's p50 8.5–8.9 → 7.7–8.3 µs, its
+//! p99.9 18–38 → 19–22 µs; docs/performance.md). A CPU
 //! that has slept a millisecond wakes slowly (the idle state's exit; on a VM, the halted
 //! vCPU's re-entry) and runs its first microseconds from cold caches. On a 2-core VM, the
 //! law's step inside the loop went from 16.8 to 7.4 µs at the median with W = 100 µs (the hot
@@ -51,6 +55,9 @@ pub const DEFAULT_DSCP: u8 = 46;
 /// Longest busy-poll window accepted \[µs\]: a quarter of the fastest FRI period (1 ms), so
 /// that the thread sleeps at least half of every period.
 pub const MAX_BUSY_POLL_US: u64 = 250;
+/// How often the hook of [`FriSocket::recv_with`] runs again while a window polls (and
+/// how long before the expected datagram it stops).
+const REHEARSAL_INTERVAL: Duration = Duration::from_micros(20);
 /// Default busy-poll window \[µs\].
 pub const DEFAULT_BUSY_POLL_US: u64 = 100;
 
@@ -585,8 +592,9 @@ impl FriSocket {
         self.recv_with(buf, || {})
     }
 
-    /// [`FriSocket::recv`], calling `on_window` once if the wait sleeps until the busy-poll
-    /// window opens (no datagram yet): the loop warms its caches there.
+    /// [`FriSocket::recv`], calling `on_window` if the wait sleeps until the busy-poll
+    /// window opens (no datagram yet), and again every 20 µs while the window polls, up to
+    /// 20 µs before the expected datagram: the loop warms its caches there.
     ///
     /// # Errors
     /// As [`FriSocket::recv`].
@@ -596,7 +604,7 @@ impl FriSocket {
     pub fn recv_with(
         &mut self,
         buf: &mut [u8],
-        on_window: impl FnOnce(),
+        on_window: impl FnMut(),
     ) -> Result<Received, RecvError> {
         self.wait(on_window)?;
         let capacity = buf.len();
@@ -637,23 +645,28 @@ impl FriSocket {
     }
 
     /// Waits until a datagram can be read or the receive timeout has passed, busy-polling
-    /// around the expected arrival (module docs); `on_window` runs as the window opens.
-    fn wait(&mut self, on_window: impl FnOnce()) -> Result<(), RecvError> {
+    /// around the expected arrival (module docs); `on_window` runs as the window opens and
+    /// every `REHEARSAL_INTERVAL` of it until that long before the expected arrival.
+    fn wait(&mut self, mut on_window: impl FnMut()) -> Result<(), RecvError> {
         let start = Instant::now();
         let deadline = start + self.timeout;
         let spin = match self.expected.take() {
             Some(at) if !self.busy_poll.is_zero() => {
                 let from = at.checked_sub(self.busy_poll).unwrap_or(at).max(start);
-                Some((from, (at + self.busy_poll).min(deadline)))
+                Some((from, at, (at + self.busy_poll).min(deadline)))
             }
             _ => None,
         };
-        let Some((from, until)) = spin.filter(|(from, until)| from < until) else {
+        let Some((from, at, until)) = spin.filter(|(from, _, until)| from < until) else {
             return self.poll(self.timeout);
         };
+        let mut rehearsed = None;
         if from > start {
             match self.poll(from - start) {
-                Err(RecvError::Timeout) => on_window(),
+                Err(RecvError::Timeout) => {
+                    on_window();
+                    rehearsed = Some(Instant::now());
+                }
                 ready => return ready,
             }
         }
@@ -671,6 +684,13 @@ impl FriSocket {
             if now >= until {
                 self.busy_poll_counts.missed += 1;
                 return self.poll(deadline.saturating_duration_since(now));
+            }
+            if let Some(last) = rehearsed
+                && now >= last + REHEARSAL_INTERVAL
+                && now + REHEARSAL_INTERVAL <= at
+            {
+                on_window();
+                rehearsed = Some(Instant::now());
             }
             std::hint::spin_loop();
         }
