@@ -308,10 +308,12 @@ fn busy_polling(timeout_ms: u64, busy_poll_us: u64) -> FriSocket {
     FriSocket::bind(&config).expect("bind on loopback")
 }
 
-/// The hook runs once, as the window opens (never before it), and the poll then takes the
-/// datagram. On a loaded machine the thread can wake past the datagram (it is then taken at
-/// once, without the hook, as in the loop); so every attempt is checked, and one of up to
-/// twenty must have seen the window open before the datagram came.
+/// The hook runs as the window opens (never before it) and again every 20 µs of the poll up
+/// to 20 µs before the expected datagram (so at most 12 times in a 250 µs window), and the
+/// poll then takes the datagram. On a
+/// loaded machine the thread can wake past the datagram (it is then taken at once, without
+/// the hook, as in the loop); so every attempt is checked, and one of up to twenty must have
+/// seen the window open before the datagram came.
 #[test]
 fn busy_polling_calls_the_hook_as_the_window_opens_and_takes_the_datagram() {
     let mut socket = busy_polling(1000, 250);
@@ -319,9 +321,10 @@ fn busy_polling_calls_the_hook_as_the_window_opens_and_takes_the_datagram() {
     let robot = std::sync::Arc::new(peer());
     let mut buf = [0u8; 64];
     let mut seen = 0;
+    let interval = Duration::from_micros(20);
     for _ in 0..20 {
         // Expected in 20 ms, sent in 20 ms: the wait sleeps to 250 µs before, the hook runs
-        // once there, then the poll takes the datagram.
+        // there and every 20 µs up to 20 µs before, then the poll takes the datagram.
         let expected = Instant::now() + Duration::from_millis(20);
         let sender = std::thread::spawn({
             let robot = robot.clone();
@@ -335,11 +338,18 @@ fn busy_polling_calls_the_hook_as_the_window_opens_and_takes_the_datagram() {
         let got = socket.recv_with(&mut buf, || opened.push(Instant::now())).unwrap();
         sender.join().unwrap();
         assert_eq!(&buf[..got.len], b"measurement");
-        assert!(opened.len() <= 1, "the hook ran {} times", opened.len());
-        if let Some(&at) = opened.first() {
+        // At most one at the opening and one per 20 µs of the window's 230 µs before it.
+        assert!(opened.len() <= 1 + 230 / 20, "the hook ran {} times", opened.len());
+        if let Some(&first) = opened.first() {
             let window = expected - Duration::from_micros(250);
-            assert!(at >= window, "the hook ran {:?} before the window", window - at);
-            assert!(got.at >= at, "the datagram was taken before the hook ran");
+            assert!(first >= window, "the hook ran {:?} before the window", window - first);
+            for w in opened.windows(2) {
+                assert!(w[1] - w[0] >= interval, "two runs {:?} apart", w[1] - w[0]);
+            }
+            assert!(
+                got.at >= *opened.last().unwrap(),
+                "the datagram was taken before the hook ran"
+            );
             seen += 1;
             break;
         }
@@ -364,14 +374,15 @@ fn a_datagram_before_the_window_is_taken_at_once_without_the_hook() {
 fn busy_polling_keeps_the_receive_timeout_and_an_expectation_lasts_one_recv() {
     let mut socket = busy_polling(20, 250);
     let mut buf = [0u8; 64];
-    // Expected inside the timeout, nothing comes: the hook once, then Timeout after the
-    // whole 20 ms, never before.
+    // Expected inside the timeout, nothing comes: the hook as the window opens and every
+    // 20 µs up to 20 µs before the expected time, then Timeout after the whole 20 ms,
+    // never before.
     let start = Instant::now();
     socket.expect(start + Duration::from_millis(5));
     let mut hooks = 0;
     assert_eq!(socket.recv_with(&mut buf, || hooks += 1), Err(RecvError::Timeout));
     let waited = start.elapsed();
-    assert_eq!(hooks, 1);
+    assert!((1..=1 + 230 / 20).contains(&hooks), "the hook ran {hooks} times");
     assert!(waited >= Duration::from_millis(20), "returned after {waited:?}");
     assert!(waited < Duration::from_secs(5), "returned after {waited:?}");
     // The expectation was taken by that recv: the next one only waits.
