@@ -1,7 +1,7 @@
 //! `lwrd bench loop --baseline` from the outside: one invocation runs the bare echo loop,
 //! the daemon and the hot law step, and reports the four ratios with their targets; every
-//! figure is there and consistent (no timing is asserted: these are benchmarks). Bad
-//! durations are refused naming the flag.
+//! figure is there and consistent, the hypervisor's steal included (no timing is asserted:
+//! these are benchmarks). Bad durations are refused naming the flag.
 
 use std::process::{Command, Output};
 
@@ -65,6 +65,15 @@ fn the_baseline_reports_the_echo_the_daemon_the_hot_step_and_their_ratios() {
     assert_eq!(targets, [1.5, 3.0, 1.5, 1.3], "{ratios:?}");
     for r in ratios {
         assert!(f(&r["value"]).is_finite(), "{r}");
+    }
+    // The hypervisor's steal during each loop, where Linux accounts it: a share of the CPU
+    // time, so within [0, 100] %.
+    if std::path::Path::new("/proc/stat").exists() {
+        for who in [&b["echo"], &b["daemon"]] {
+            let steal = &who["steal"];
+            let (seconds, percent) = (f(&steal["seconds"]), f(&steal["percent"]));
+            assert!(seconds >= 0.0 && (0.0..=100.0).contains(&percent), "{steal}");
+        }
     }
     let (compute, step) = (f(&running["compute"]["p50_us"]), f(&b["hot_step"]["p50_us"]));
     assert!((f(&ratios[0]["value"]) - compute / step).abs() < 1e-9, "{ratios:?}");

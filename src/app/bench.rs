@@ -83,6 +83,7 @@ pub fn bench(args: &BenchArgs) -> Result<()> {
         b.counters.cycles, b.counters.missed, b.counters.longest_miss_run, b.fault
     );
     print_busy_poll("daemon", &b.busy_poll);
+    print_steal("running", b.steal);
     Ok(())
 }
 
@@ -140,6 +141,8 @@ fn print_baseline(b: &BaselineBench) {
     );
     print_busy_poll("echo", &b.echo.busy_poll);
     print_busy_poll("daemon", &b.daemon.busy_poll);
+    print_steal("echo", b.echo.steal);
+    print_steal("daemon", b.daemon.steal);
     println!("{:<52} {:>8} {:>8}", "ratio", "measured", "target");
     for r in &b.ratios {
         println!(
@@ -217,6 +220,76 @@ impl From<&crate::rt::HistogramSummary> for Percentiles {
     }
 }
 
+/// What the hypervisor took over a measured stretch: the time it ran something else on the
+/// host's CPUs while this machine's CPUs were ready to run (`steal` in `/proc/stat`, which
+/// the kernel counts per CPU in 1/`USER_HZ` s, 10 ms on most systems). On a VM this is what
+/// the loop's tails are made of: the guest sees a cycle that took longer and nothing that
+/// interrupted it.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Steal {
+    /// Taken, summed over the CPUs \[s\].
+    pub seconds: f64,
+    /// Of the stretch's CPU time (wall time × CPUs) \[%\].
+    pub percent: f64,
+}
+
+/// The CPUs' steal counted so far, summed \[s\], and how many CPUs `/proc/stat` lists,
+/// from its text; `None` if it has no per-CPU lines.
+fn parse_steal(stat: &str, ticks_per_second: f64) -> Option<(f64, usize)> {
+    let mut ticks = 0u64;
+    let mut cpus = 0;
+    for line in stat.lines() {
+        let mut fields = line.split_whitespace();
+        let Some(name) = fields.next() else { continue };
+        // `cpu` alone is the sum over the CPUs; `cpu0`, `cpu1`, … are the CPUs.
+        if name.strip_prefix("cpu").is_none_or(|n| n.parse::<usize>().is_err()) {
+            continue;
+        }
+        // user nice system idle iowait irq softirq steal …
+        ticks += fields.nth(7)?.parse::<u64>().ok()?;
+        cpus += 1;
+    }
+    (cpus > 0).then(|| (ticks as f64 / ticks_per_second, cpus))
+}
+
+/// A stretch whose [`Steal`] is measured: started by [`StealClock::start`].
+struct StealClock {
+    at: Instant,
+    seconds: f64,
+    cpus: usize,
+}
+
+impl StealClock {
+    /// `None` where the kernel does not account steal (not Linux, `/proc` not mounted).
+    fn read() -> Option<(f64, usize)> {
+        // SAFETY: sysconf has no preconditions.
+        let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+        let text = std::fs::read_to_string("/proc/stat").ok()?;
+        parse_steal(&text, if hz > 0 { hz as f64 } else { 100.0 })
+    }
+
+    fn start() -> Option<Self> {
+        Self::read().map(|(seconds, cpus)| Self { at: Instant::now(), seconds, cpus })
+    }
+
+    fn stop(self) -> Option<Steal> {
+        let (seconds, _) = Self::read()?;
+        let wall = self.at.elapsed().as_secs_f64() * self.cpus as f64;
+        let seconds = (seconds - self.seconds).max(0.0);
+        Some(Steal { seconds, percent: 100.0 * seconds / wall.max(f64::MIN_POSITIVE) })
+    }
+}
+
+fn print_steal(who: &str, steal: Option<Steal>) {
+    if let Some(s) = steal {
+        println!(
+            "{who}: the hypervisor took {:.0} ms of the CPUs while they were ready to run ({:.2} %)",
+            s.seconds * 1e3,
+            s.percent
+        );
+    }
+}
+
 /// Where the cycles' time went (from their records, exact).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Phases {
@@ -279,6 +352,8 @@ pub struct LoopBench {
     pub fault: Option<String>,
     /// What the socket's busy-poll windows caught over the whole run.
     pub busy_poll: crate::rt::BusyPollCounts,
+    /// The hypervisor's steal while the cycles in [`LoopBench::running`] were held.
+    pub steal: Option<Steal>,
     /// The last pose held \[rad\] and its velocity \[rad/s\] (where the hot step is timed).
     #[serde(skip)]
     pub last: Option<([f64; N], [f64; N])>,
@@ -349,16 +424,18 @@ pub fn bench_loop(config: &Config, sim_config: &Path, seconds: f64) -> Result<Lo
     let policy =
         format!("{} priority {}", daemon.rt_report().policy.name(), daemon.rt_report().priority);
     let (stop, peer) = peer_for(&daemon, sim_config, config.rt.priority)?;
-    let measured = (|| -> Result<Vec<CycleRecord>> {
+    let measured = (|| -> Result<(Vec<CycleRecord>, Option<Steal>)> {
         wait_state(&mut daemon, "monitor mode", State::Monitoring)?;
         daemon.request(Request::Start)?;
         wait_state(&mut daemon, "Running", State::Running)?;
-        collect(&mut daemon, seconds, |r| r.state == State::Running)
+        let clock = StealClock::start();
+        let records = collect(&mut daemon, seconds, |r| r.state == State::Running)?;
+        Ok((records, clock.and_then(StealClock::stop)))
     })();
     let (_, last) = daemon.shutdown()?;
     stop.store(true, Ordering::Relaxed);
     let _ = peer.join();
-    let records = measured?;
+    let (records, steal) = measured?;
     Ok(LoopBench {
         seconds,
         policy,
@@ -367,6 +444,7 @@ pub fn bench_loop(config: &Config, sim_config: &Path, seconds: f64) -> Result<Lo
         counters: last.counters,
         fault: last.fault.map(|f| f.to_string()),
         busy_poll: last.busy_poll,
+        steal,
         last: records.last().map(|r| (r.q, r.dq)),
     })
 }
@@ -384,6 +462,8 @@ pub struct EchoBench {
     pub compute: Percentiles,
     /// What the socket's busy-poll windows caught over the whole run.
     pub busy_poll: crate::rt::BusyPollCounts,
+    /// The hypervisor's steal while the cycles were measured.
+    pub steal: Option<Steal>,
 }
 
 /// The bare echo loop ([`Daemon::spawn_echo`]) against the same simulated KRC for `seconds`.
@@ -392,12 +472,15 @@ fn bench_echo(config: &Config, sim_config: &Path, seconds: f64) -> Result<EchoBe
     let mut echo = Daemon::spawn_echo(&config)?;
     let (stop, peer) = peer_for(&echo, sim_config, config.rt.priority)?;
     // The first second lets the KRC's link settle, as the daemon's engaging does.
-    let measured =
-        collect(&mut echo, 1.0, |_| false).and_then(|_| collect(&mut echo, seconds, |_| true));
+    let measured = collect(&mut echo, 1.0, |_| false).and_then(|_| {
+        let clock = StealClock::start();
+        let records = collect(&mut echo, seconds, |_| true)?;
+        Ok((records, clock.and_then(StealClock::stop)))
+    });
     let (_, last) = echo.shutdown()?;
     stop.store(true, Ordering::Relaxed);
     let _ = peer.join();
-    let records = measured?;
+    let (records, steal) = measured?;
     let missed = records
         .windows(2)
         .map(|w| u64::from(w[1].seq.wrapping_sub(w[0].seq).saturating_sub(1)))
@@ -408,6 +491,7 @@ fn bench_echo(config: &Config, sim_config: &Path, seconds: f64) -> Result<EchoBe
         latency: Percentiles::of(records.iter().map(|r| f64::from(r.latency_us))),
         compute: Percentiles::of(records.iter().map(|r| f64::from(r.compute_us))),
         busy_poll: last.busy_poll,
+        steal,
     })
 }
 
@@ -515,4 +599,30 @@ pub fn bench_baseline(config: &Config, sim_config: &Path, seconds: f64) -> Resul
         },
     ];
     Ok(BaselineBench { hot_step: hot, echo, daemon, ratios })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_steal;
+
+    /// Two CPUs of a guest: steal is the eighth number after the name; the `cpu` line (the
+    /// sum) and the other lines are not counted.
+    #[test]
+    fn steal_is_summed_over_the_cpus_in_seconds() {
+        let stat = "cpu  3403537 33376 236309 793423 11213 0 6560 17758 0 0\n\
+                    cpu0 1690978 16753 114148 411514 2065 0 3163 8886 0 0\n\
+                    cpu1 1712559 16623 122161 381909 9148 0 3397 8872 0 0\n\
+                    intr 123 4 5\n\
+                    ctxt 99\n";
+        let (seconds, cpus) = parse_steal(stat, 100.0).expect("two CPUs");
+        assert_eq!(cpus, 2);
+        assert!((seconds - 177.58).abs() < 1e-9, "{seconds}");
+    }
+
+    #[test]
+    fn a_stat_without_cpu_lines_or_with_a_short_one_has_no_steal() {
+        assert_eq!(parse_steal("intr 1 2\nctxt 3\n", 100.0), None);
+        assert_eq!(parse_steal("cpu0 1 2 3 4 5 6 7\n", 100.0), None);
+        assert_eq!(parse_steal("cpu0 1 2 3 4 5 6 7 x\n", 100.0), None);
+    }
 }
