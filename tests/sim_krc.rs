@@ -475,22 +475,22 @@ fn invalid_commands_are_refused() {
     );
 }
 
+/// The script's answer to `msr` with its sequence number moved by `by`: an answer to an
+/// older (`by < 0`) or a not yet sent (`by > 0`) measurement.
+fn reply_to_shifted(s: &mut Script, msr: &MsrDatagram, by: i16) -> CmdDatagram {
+    let mut m = *msr;
+    m.header.send_seq_count = m.header.send_seq_count.wrapping_add_signed(by);
+    s.reply(&m)
+}
+
 #[test]
 fn receipts_classify_every_datagram() {
     let mut krc = krc_with(|_| {});
     let mut s = Script::new();
     run(&mut krc, &mut s, 5);
     let msr = krc.measurement().unwrap();
-    let old = {
-        let mut m = msr;
-        m.header.send_seq_count -= 2;
-        s.reply(&m)
-    };
-    let ahead = {
-        let mut m = msr;
-        m.header.send_seq_count += 1;
-        s.reply(&m)
-    };
+    let old = reply_to_shifted(&mut s, &msr, -2);
+    let ahead = reply_to_shifted(&mut s, &msr, 1);
     let good = s.reply(&msr);
     let mut nan = s.reply(&msr);
     nan.command.add_jnt_trq[2] = f32::NAN;
@@ -513,6 +513,39 @@ fn receipts_classify_every_datagram() {
     assert_eq!(krc.receive(&nan.to_bytes(), 0.0), Receipt::Accepted);
     krc.finish_cycle().unwrap();
     assert_eq!(checks_fired(&mut krc), [(Check::InvalidCommand, Reaction::Brakes)]);
+}
+
+/// A realtime peer ends the cycle as its answer comes in and keeps listening until the
+/// deadline: what comes in between is counted against the measurement just answered, and
+/// nothing is taken as a second answer. After a cycle without an answer there is nothing to
+/// count against until the next measurement.
+#[test]
+fn datagrams_after_an_answered_cycle_ends_are_strays() {
+    let mut krc = krc_with(|_| {});
+    let mut s = Script::new();
+    run(&mut krc, &mut s, 5);
+    let msr = krc.measurement().unwrap();
+    let good = s.reply(&msr);
+    let old = reply_to_shifted(&mut s, &msr, -1);
+    let ahead = reply_to_shifted(&mut s, &msr, 1);
+    assert_eq!(krc.receive(&good.to_bytes(), 1e-4), Receipt::Accepted);
+    let answered = krc.finish_cycle().unwrap();
+    assert!(answered.answered);
+    let before = *krc.counters();
+    assert_eq!(krc.receive(&good.to_bytes(), 2e-4), Receipt::Duplicate);
+    assert_eq!(krc.receive(&old.to_bytes(), 2e-4), Receipt::Old { behind: 1 });
+    assert_eq!(krc.receive(&ahead.to_bytes(), 2e-4), Receipt::Unexpected);
+    let after = *krc.counters();
+    assert_eq!(after.duplicates - before.duplicates, 1);
+    assert_eq!((after.old - before.old, after.unexpected - before.unexpected), (1, 1));
+    assert_eq!(after.answered, before.answered, "no second answer to one measurement");
+    // The next cycle takes the strays for nothing: it is missed when nobody answers it.
+    let next = krc.measurement().unwrap();
+    assert_eq!(next.header.send_seq_count, msr.header.send_seq_count.wrapping_add(1));
+    let missed = krc.finish_cycle().unwrap();
+    assert!(!missed.answered);
+    assert_eq!(krc.receive(&s.reply(&next).to_bytes(), 2e-4), Receipt::NotListening);
+    assert_eq!(krc.counters().missed, after.missed + 1);
 }
 
 /// Runs 200 cycles answering with the latencies of `pattern` (in periods, cycled) and

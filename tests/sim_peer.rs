@@ -479,12 +479,16 @@ fn realtime_clock_measures_reply_delays() {
     assert!(last.latency > 0.45e-3 && last.latency < 1.9e-3, "{last:?}");
     assert!(last.answer_rate > 0.5, "{last:?}");
     assert!((summary.wall_time - 0.3).abs() < 0.1, "the absolute timer: {}", summary.wall_time);
+    // Each answered cycle ended as its answer came in, not at the deadline: the plant's
+    // integration is off the path of the next measurement.
+    assert_eq!(summary.ended_by_answer, summary.krc.answered, "{summary}");
     // 3 ms replies miss every 2 ms cycle: counted as missed, as on the KRC.
     let (summary, rec) = realtime(3000, &|_| {});
     let last = rec.decoded().last().unwrap().1.interface.statistics;
     eprintln!("realtime, 3 ms replies: {last:?}");
     assert!(last.answer_rate < 0.1, "{last:?}");
     assert!(summary.krc.missed > 130 && summary.krc.old > 0, "{summary}");
+    assert_eq!(summary.ended_by_answer, summary.krc.answered, "{summary}");
     // A 60 ms cut: 60 ms of silence at the remote.
     let (_, rec) = realtime(0, &|c| {
         c.faults.cut.push(lwrd::sim::faults::Cut { at_ms: 100.0, duration_ms: 60.0 });

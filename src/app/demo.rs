@@ -282,9 +282,18 @@ fn summarise(status: &Status, peer: &Summary, recorded: &[RecordSummary]) {
         "model check (robot − ours): max |ΔM| {:.2e} kg·m², max |Δg| {:.2e} N·m",
         status.model_check.mass_matrix, status.model_check.gravity
     );
+    let k = &peer.krc;
     println!(
-        "simulated KRC: {} cycles, {:.1} s simulated in {:.1} s, state {:?}",
-        peer.cycles, peer.sim_time, peer.wall_time, peer.state
+        "simulated KRC: {} cycles, {:.1} s simulated in {:.1} s, state {:?}; answers {} in \
+         time, {} missed ({} late); {} cycles started over half a period late",
+        peer.cycles,
+        peer.sim_time,
+        peer.wall_time,
+        peer.state,
+        k.answered,
+        k.missed,
+        k.late,
+        peer.overruns
     );
     let written: u64 = recorded.iter().map(|r| r.counts.records_written).sum();
     let queue: u64 = recorded.iter().map(|r| r.counts.records_dropped).sum();

@@ -7,11 +7,15 @@
 //!
 //! - **`realtime`**: an absolute periodic timer. Cycle `k` starts at `start + k T` (a sleep
 //!   to that instant, never relative), the measurement goes out, answers are collected until
-//!   `start + (k + 1) T`; the latency is measured on the wall clock from the send. An answer
+//!   `start + (k + 1) T`; the latency is measured on the wall clock from the send. The
+//!   cycle ends (the checks, the plant integrated over the period) as soon as its answer is
+//!   in, so the next measurement goes out on time however long the plant takes; datagrams
+//!   after that and before the deadline are counted (duplicates, old ones). An answer
 //!   after the deadline is received in the next cycle, reflects an older measurement and so
-//!   counts as a miss, as on the KRC. A cycle that starts more than half a period late is
-//!   counted as an overrun; more than ten periods late (the process was stalled), the
-//!   schedule starts again from now instead of catching up with a burst.
+//!   counts as a miss, as on the KRC. A cycle that starts more than half a period late (the
+//!   peer was held up) is counted as an overrun, and the schedule starts again from now
+//!   instead of catching up with cycles whose deadlines have passed (logged when more than
+//!   ten periods late).
 //! - **`lockstep`**: the next measurement as soon as the answer has arrived (or after
 //!   `timeout_ms` of wall clock). Simulated time advances one period per cycle; latencies are
 //!   simulated (the injected delays; a prompt answer has latency 0), so for a given seed and
@@ -45,7 +49,7 @@
 
 use crate::model::{Model, ModelConfig, ModelError};
 use crate::sim::faults::{Direction, FaultConfig, FaultError, FaultInjector, LinkStats};
-use crate::sim::krc::{Check, Krc, KrcConfig, KrcError, KrcEvent, PerJoint, QualityLevel};
+use crate::sim::krc::{Check, Krc, KrcConfig, KrcError, KrcEvent, PerJoint, QualityLevel, Receipt};
 use crate::sim::{
     ElasticJoints, Friction, Load, Plant, ScheduledLoad, Sensor, SensorConfig, SimError,
 };
@@ -716,8 +720,11 @@ pub struct Summary {
     pub foreign: u64,
     /// Lockstep: cycles that waited the whole timeout.
     pub timeouts: u64,
-    /// Realtime: cycles that started more than half a period late.
+    /// Realtime: cycles that started more than half a period late (the schedule started
+    /// again from each).
     pub overruns: u64,
+    /// Realtime: cycles ended as their answer came in (the others end at the deadline).
+    pub ended_by_answer: u64,
     /// Lockstep with a [`Backpressure`]: cycles that waited for the remote's recorder.
     pub backpressure_waits: u64,
     /// ... and the wall-clock time they waited \[s\].
@@ -766,8 +773,13 @@ impl std::fmt::Display for Summary {
         )?;
         writeln!(
             f,
-            "  lockstep timeouts {}, realtime overruns {}, waits for the recorder {} ({:.3} s)",
-            self.timeouts, self.overruns, self.backpressure_waits, self.backpressure_seconds
+            "  lockstep timeouts {}, realtime overruns {} (cycles ended by their answer {}), \
+             waits for the recorder {} ({:.3} s)",
+            self.timeouts,
+            self.overruns,
+            self.ended_by_answer,
+            self.backpressure_waits,
+            self.backpressure_seconds
         )?;
         let fired: Vec<String> = Check::ALL
             .iter()
@@ -879,6 +891,7 @@ impl Peer {
             foreign: 0,
             timeouts: 0,
             overruns: 0,
+            ended_by_answer: 0,
             backpressure_waits: 0,
             backpressure_seconds: 0.0,
             krc: *krc.counters(),
@@ -1165,21 +1178,23 @@ impl Peer {
             let now = Instant::now();
             if now < begin {
                 std::thread::sleep(begin - now);
-            } else if now > begin + period * 10 {
-                // Stalled (suspended, starved): start the schedule again rather than send a
-                // burst of cycles to catch up, which no controller does.
+            } else if now > begin + period / 2 {
+                // Late (the peer itself was held up: preempted, starved, suspended): start
+                // the schedule again from now rather than catch up with cycles whose
+                // deadlines have passed, which would leave the remote no time to answer and
+                // turn one stall into a run of misses; a KRC's timer does not fall behind.
                 let behind = now - begin;
                 self.summary.overruns += 1;
-                self.log(
-                    self.krc.time(),
-                    format_args!(
-                        "timer {:.1} ms behind: schedule restarted",
-                        behind.as_secs_f64() * 1e3
-                    ),
-                );
+                if behind > period * 10 {
+                    self.log(
+                        self.krc.time(),
+                        format_args!(
+                            "timer {:.1} ms behind: schedule restarted",
+                            behind.as_secs_f64() * 1e3
+                        ),
+                    );
+                }
                 (anchor, first_cycle, begin) = (now, self.krc.cycle(), now);
-            } else if now > begin + period / 2 {
-                self.summary.overruns += 1;
             }
             let deadline = begin + period;
             self.start_of_cycle();
@@ -1188,6 +1203,11 @@ impl Peer {
                 let seq = u64::from(msr.header.send_seq_count);
                 self.injector.push(Direction::Msr, &msr.to_bytes(), seq, sent_at);
             }
+            // The cycle ends (checks, the plant over the period) as soon as its answer is
+            // in, not at the deadline, so that the next measurement goes out on time
+            // however long the plant takes (the elastic LWR: 84 articulated-body passes a
+            // period); what still comes before the deadline is counted as strays.
+            let mut ended = false;
             loop {
                 let now = Instant::now();
                 let t_now = secs(now);
@@ -1195,8 +1215,14 @@ impl Peer {
                     self.send(packet.as_slice())?;
                 }
                 while let Some((packet, release)) = self.injector.pop_due(Direction::Cmd, t_now) {
-                    self.krc.receive(packet.as_slice(), release - sent_at);
+                    let receipt = self.krc.receive(packet.as_slice(), release - sent_at);
+                    if receipt == Receipt::Accepted && !ended {
+                        self.end_of_cycle()?;
+                        self.summary.ended_by_answer += 1;
+                        ended = true;
+                    }
                 }
+                let now = Instant::now();
                 if now >= deadline {
                     break;
                 }
@@ -1215,7 +1241,9 @@ impl Peer {
                     self.injector.push(Direction::Cmd, &buf[..n], 0, arrived);
                 }
             }
-            self.end_of_cycle()?;
+            if !ended {
+                self.end_of_cycle()?;
+            }
         }
         Ok(())
     }

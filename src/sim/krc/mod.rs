@@ -561,6 +561,10 @@ pub struct Krc {
 
     sent: Option<Sent>,
     answer: Option<(CmdDatagram, f64)>,
+    /// The measurement whose cycle [`finish_cycle`](Self::finish_cycle) ended with its
+    /// answer, until the next measurement: what stray datagrams in between are counted
+    /// against (a realtime peer ends the cycle as the answer comes in).
+    answered_seq: Option<u16>,
 
     status: i32,
     error_code: i32,
@@ -664,6 +668,7 @@ impl Krc {
             cycle: 0,
             sent: None,
             answer: None,
+            answered_seq: None,
             status: STATUS_MON,
             error_code: 0,
             start_armed: true,
@@ -824,6 +829,7 @@ impl Krc {
         self.phase = Phase::Silent(silent_cycles);
         self.sent = None;
         self.answer = None;
+        self.answered_seq = None;
     }
 
     // ---------------------------------------------------------------------------------
@@ -835,6 +841,7 @@ impl Krc {
     /// # Real-time
     /// No allocation: one kinematic sweep and two forward passes of the controller's model.
     pub fn measurement(&mut self) -> Option<MsrDatagram> {
+        self.answered_seq = None;
         if !self.is_sending() {
             self.sent = None;
             return None;
@@ -914,7 +921,9 @@ impl Krc {
     /// One datagram received during this cycle, `latency` \[s\] after this cycle's
     /// measurement was sent (in lockstep: simulated). The first valid answer to this
     /// cycle's measurement with a latency below the period is kept for
-    /// [`finish_cycle`](Self::finish_cycle); everything else is counted and ignored.
+    /// [`finish_cycle`](Self::finish_cycle); everything else is counted and ignored. After a
+    /// `finish_cycle` that took an answer and before the next measurement, datagrams are
+    /// counted against that cycle's measurement (a second answer to it is a duplicate).
     ///
     /// # Real-time
     /// No allocation unless it queues a decode-error event.
@@ -927,10 +936,10 @@ impl Krc {
                 return Receipt::Decode(error);
             }
         };
-        let Some(sent) = self.sent else {
+        let Some(sent_seq) = self.sent.map(|s| s.seq).or(self.answered_seq) else {
             return Receipt::NotListening;
         };
-        let d = seq_diff(cmd.header.refl_seq_count, sent.seq);
+        let d = seq_diff(cmd.header.refl_seq_count, sent_seq);
         if d < 0 {
             self.counters.old += 1;
             return Receipt::Old { behind: d.unsigned_abs() };
@@ -939,7 +948,7 @@ impl Krc {
             self.counters.unexpected += 1;
             return Receipt::Unexpected;
         }
-        if self.answer.is_some() {
+        if self.answer.is_some() || self.sent.is_none() {
             self.counters.duplicates += 1;
             return Receipt::Duplicate;
         }
@@ -973,6 +982,7 @@ impl Krc {
     pub fn finish_cycle(&mut self) -> Result<CycleOutcome, KrcError> {
         let sent = self.sent.take();
         let answer = self.answer.take();
+        self.answered_seq = sent.filter(|_| answer.is_some()).map(|s| s.seq);
         let phase_at_start = self.phase;
         let open = self.phase == Phase::Open;
         if sent.is_some() && open {
