@@ -181,6 +181,85 @@ fn ldlt<const N: usize>(
     healthy
 }
 
+/// `c = a b` without the terms that are zero by the structure of `b`: column `j` of `b` is
+/// zero outside the rows `b_rows(j)` (a half-open range). What is left is summed as
+/// nalgebra's `mul_to` sums it, column by column of `a` in ascending order, and a term left
+/// out is an exact zero, so for finite operands `c` is bit for bit the dense product (a zero
+/// result may differ in its sign).
+///
+/// # Real-time
+/// No allocation.
+#[inline(always)]
+fn mul_structured<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    b: &SMatrix<f64, N, N>,
+    b_rows: impl Fn(usize) -> (usize, usize),
+    c: &mut SMatrix<f64, N, N>,
+) {
+    for j in 0..N {
+        let (k0, k1) = b_rows(j);
+        let mut c_j = [0.0; N];
+        for k in k0..k1 {
+            let b_kj = b[(k, j)];
+            let a_k = a.fixed_columns::<1>(k);
+            for i in 0..N {
+                c_j[i] += a_k[i] * b_kj;
+            }
+        }
+        c.set_column(j, &SVector::from(c_j));
+    }
+}
+
+/// Column `j` of `L⁻¹` for a lower triangular `L` (only its lower triangle is read): `L y =
+/// e_j` by forward substitution from row `j` (the entries above are zero). The arithmetic
+/// is that of nalgebra's `solve_lower_triangular_mut` on the identity, in its order, and so
+/// is every bit of the result (the terms it adds for the rows above `j` are exact zeros).
+#[inline(always)]
+fn forward_unit_column<const N: usize>(l: &SMatrix<f64, N, N>, j: usize) -> [f64; N] {
+    let mut y = [0.0; N];
+    y[j] = 1.0;
+    for i in j..N {
+        let coeff = y[i] / l[(i, i)];
+        y[i] = coeff;
+        for r in i + 1..N {
+            y[r] += -coeff * l[(r, i)];
+        }
+    }
+    y
+}
+
+/// `M⁻¹` from the Cholesky factor `L` of `M = L Lᵀ` (only its lower triangle is read): the
+/// columns of the identity solved forward (`L y = e_j`) and back (`Lᵀ x = y`). The
+/// arithmetic is nalgebra's `Cholesky::inverse`, in its order, and so is every bit of the
+/// result; its own solves go through dynamically sized views, these are unrolled to `N`.
+///
+/// # Real-time
+/// No allocation.
+fn cholesky_inverse<const N: usize>(l: &SMatrix<f64, N, N>, inverse: &mut SMatrix<f64, N, N>) {
+    for j in 0..N {
+        let mut x = forward_unit_column(l, j);
+        for i in (0..N).rev() {
+            let mut dot = 0.0;
+            for k in i + 1..N {
+                dot += l[(k, i)] * x[k];
+            }
+            x[i] = (x[i] - dot) / l[(i, i)];
+        }
+        inverse.set_column(j, &SVector::from(x));
+    }
+}
+
+/// `L⁻¹` of a lower triangular `L`, bit for bit nalgebra's `solve_lower_triangular_mut` on
+/// the identity (see [`forward_unit_column`]).
+///
+/// # Real-time
+/// No allocation.
+fn lower_inverse<const N: usize>(l: &SMatrix<f64, N, N>, inverse: &mut SMatrix<f64, N, N>) {
+    for j in 0..N {
+        inverse.set_column(j, &SVector::from(forward_unit_column(l, j)));
+    }
+}
+
 impl<const N: usize> Decoupling<N> {
     /// Computes everything from `A`, `Ȧ` (already in `self.a`, `self.a_dot`) and the
     /// model's `M`, `C`. Returns `false` when a pivot ratio fell below `floor.min_pivot` (or
@@ -188,7 +267,8 @@ impl<const N: usize> Decoupling<N> {
     /// is not physical.
     ///
     /// # Real-time
-    /// No allocation; a few dozen N×N products.
+    /// No allocation; nine dense N×N products, eleven that skip the zeros of `B`, `Ḃ`, `Λ`,
+    /// `S` (block triangular or block diagonal by construction), two triangular solves.
     pub fn update(
         &mut self,
         hierarchy: &Hierarchy<N>,
@@ -201,11 +281,27 @@ impl<const N: usize> Decoupling<N> {
         // the result, is that of the operator form `Ġ = Ȧ Wᵀ + W Ȧᵀ − (W Ṁ) Wᵀ`, … in the
         // module's equations, evaluated left to right.
         let level_of = hierarchy.level_of();
+        // Row r's level spans the rows block[r].0..block[r].1. The structures of the right
+        // operands, as the rows where column k can be non-zero: `lower` (U⁻¹, B: at and below
+        // the diagonal), `block_of` (Λ), `block_lower` (S⁻¹: unit lower blocks), `upper`
+        // (Bᵀ).
+        let mut block = [(0, 0); N];
+        for level in hierarchy.levels() {
+            block[level.offset..level.offset + level.dim()]
+                .fill((level.offset, level.offset + level.dim()));
+        }
+        let lower = |k| (k, N);
+        let block_of = |k: usize| block[k];
+        let block_lower = |k: usize| (k, block[k].1);
+        let upper = |k| (0, k + 1);
         // M is positive definite for any physical model; a deliberately wrong one may not be.
-        self.mass_matrix_inverse = match mass_matrix.cholesky() {
-            Some(c) => c.inverse(),
-            None => mass_matrix.try_inverse().unwrap_or_else(|| SMatrix::repeat(f64::NAN)),
-        };
+        match mass_matrix.cholesky() {
+            Some(c) => cholesky_inverse(c.l_dirty(), &mut self.mass_matrix_inverse),
+            None => {
+                self.mass_matrix_inverse =
+                    mass_matrix.try_inverse().unwrap_or_else(|| SMatrix::repeat(f64::NAN));
+            }
+        }
         let m_inv = &self.mass_matrix_inverse;
         // Scratch: a transposed operand, a product, a second product.
         let (mut t, mut x, mut y) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
@@ -244,17 +340,15 @@ impl<const N: usize> Decoupling<N> {
             &mut self.pivot_ratios,
         );
         let u = &self.g_factor;
-        let mut u_inv = SMatrix::identity();
-        if !u.solve_lower_triangular_mut(&mut u_inv) {
-            u_inv.fill(f64::NAN);
-        }
+        let mut u_inv = SMatrix::zeros();
+        lower_inverse(u, &mut u_inv);
         // S = blockdiag(U), S⁻¹ = blockdiag(U⁻¹).
         let mut s = *u;
         let mut s_inv = u_inv;
         hierarchy.keep_block_diagonal(&mut s);
         hierarchy.keep_block_diagonal(&mut s_inv);
-        s.mul_to(&u_inv, &mut self.b);
-        u.mul_to(&s_inv, &mut self.l);
+        mul_structured(&s, &u_inv, lower, &mut self.b);
+        mul_structured(u, &s_inv, block_lower, &mut self.l);
         // Both are block unit lower triangular by construction: write the structure exactly
         // so that round-off never couples a level to the ones below it.
         for j in 0..N {
@@ -273,13 +367,13 @@ impl<const N: usize> Decoupling<N> {
         for (j, mut column) in t.column_iter_mut().enumerate() {
             column *= 1.0 / self.pivots[j];
         }
-        t.mul_to(&s_inv, &mut self.lambda);
+        mul_structured(&t, &s_inv, block_lower, &mut self.lambda);
 
         // H = (B Ġ) Bᵀ, only its strictly block lower part kept: X = lower(H) Λ.
         self.b.mul_to(&g_dot, &mut x);
         self.b.transpose_to(&mut t);
         let mut h_lower = SMatrix::zeros();
-        x.mul_to(&t, &mut h_lower);
+        mul_structured(&x, &t, upper, &mut h_lower);
         for j in 0..N {
             for i in 0..N {
                 if level_of[i] <= level_of[j] {
@@ -288,9 +382,9 @@ impl<const N: usize> Decoupling<N> {
             }
         }
         // Ḃ = −(lower(H) Λ) B.
-        h_lower.mul_to(&self.lambda, &mut x);
+        mul_structured(&h_lower, &self.lambda, block_of, &mut x);
         x.neg_mut();
-        x.mul_to(&self.b, &mut self.b_dot);
+        mul_structured(&x, &self.b, lower, &mut self.b_dot);
         self.b.mul_to(&self.a, &mut self.jbar);
         // J̄̇ = Ḃ A + B Ȧ.
         self.b_dot.mul_to(&self.a, &mut self.jbar_dot);
@@ -299,7 +393,7 @@ impl<const N: usize> Decoupling<N> {
         // J̄⁻¹ = (M⁻¹ J̄ᵀ) Λ.
         self.jbar.transpose_to(&mut t);
         m_inv.mul_to(&t, &mut x);
-        x.mul_to(&self.lambda, &mut self.jbar_inverse);
+        mul_structured(&x, &self.lambda, block_of, &mut self.jbar_inverse);
         // μ = ((J̄⁻ᵀ C) J̄⁻¹) − ((Λ J̄̇) J̄⁻¹).
         let p = &self.jbar_inverse;
         p.transpose_to(&mut t);
@@ -309,5 +403,71 @@ impl<const N: usize> Decoupling<N> {
         x.mul_to(p, &mut y);
         self.mu -= y;
         healthy
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The hand-written products and inverses against nalgebra's, bit for bit: they exist
+    //! only to be faster, and the Monte Carlo's summary must not move.
+    use super::{cholesky_inverse, lower_inverse, mul_structured};
+    use nalgebra::SMatrix;
+    use proptest::prelude::*;
+
+    type M7 = SMatrix<f64, 7, 7>;
+
+    fn matrix() -> impl Strategy<Value = M7> {
+        proptest::collection::vec(-10.0..10.0f64, 49).prop_map(M7::from_vec)
+    }
+
+    fn same_bits(a: &M7, b: &M7) -> bool {
+        a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits() || (*x == 0.0 && *y == 0.0))
+    }
+
+    proptest! {
+        #[test]
+        fn cholesky_inverse_is_nalgebras(x in matrix(), shift in 0.01..10.0f64) {
+            let m = x * x.transpose() + M7::identity() * shift;
+            let c = m.cholesky().unwrap();
+            let mut ours = M7::zeros();
+            cholesky_inverse(c.l_dirty(), &mut ours);
+            prop_assert!(same_bits(&ours, &c.inverse()), "{ours} against {}", c.inverse());
+        }
+
+        #[test]
+        fn lower_inverse_is_nalgebras(x in matrix(), unit in any::<bool>()) {
+            let mut u = x.lower_triangle();
+            for i in 0..7 {
+                u[(i, i)] = if unit { 1.0 } else { 0.5 + x[(i, i)].abs() };
+            }
+            let mut theirs = M7::identity();
+            prop_assert!(u.solve_lower_triangular_mut(&mut theirs));
+            let mut ours = M7::zeros();
+            lower_inverse(&u, &mut ours);
+            prop_assert!(same_bits(&ours, &theirs), "{ours} against {theirs}");
+        }
+
+        /// Right operands with the structures of the decoupling (levels of 3, 3 and 1 rows):
+        /// lower triangular, block diagonal, block unit lower, upper triangular.
+        #[test]
+        fn structured_products_are_nalgebras(a in matrix(), x in matrix()) {
+            let block = [(0, 3), (0, 3), (0, 3), (3, 6), (3, 6), (3, 6), (6, 7)];
+            type Rows<'a> = &'a dyn Fn(usize) -> (usize, usize);
+            let structures: [(Rows<'_>, &str); 4] = [
+                (&|k| (k, 7), "lower"),
+                (&|k| block[k], "block diagonal"),
+                (&|k| (k, block[k].1), "block lower"),
+                (&|k| (0, k + 1), "upper"),
+            ];
+            for (rows, name) in structures {
+                let b = M7::from_fn(|i, j| {
+                    let (lo, hi) = rows(j);
+                    if (lo..hi).contains(&i) { x[(i, j)] } else { 0.0 }
+                });
+                let mut ours = M7::repeat(f64::NAN);
+                mul_structured(&a, &b, rows, &mut ours);
+                prop_assert!(same_bits(&ours, &(a * b)), "{name}: {ours} against {}", a * b);
+            }
+        }
     }
 }
