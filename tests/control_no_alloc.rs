@@ -9,22 +9,13 @@
 mod common;
 
 use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, violation_count};
-use common::repo_path;
-use lwrd::control::{Controller, Hierarchy, HierarchyConfig, Law};
-use lwrd::model::{Model, ModelConfig};
+use common::controller;
+use lwrd::control::{Controller, Law};
 use nalgebra::SVector;
 use std::hint::black_box;
 
 #[global_allocator]
 static ALLOCATOR: AllocDisabler = AllocDisabler;
-
-fn controller<const N: usize>(hierarchy: &str, law: Law) -> Controller<N> {
-    let config = HierarchyConfig::load(&repo_path(hierarchy)).unwrap();
-    let model: Model<N> =
-        ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
-    let h = Hierarchy::new(&config, &model).unwrap();
-    Controller::new(model, h, law)
-}
 
 /// 10 000 steps along a moving state and target; returns the violations counted.
 fn run<const N: usize>(c: &mut Controller<N>, q0: SVector<f64, N>) -> u32 {

@@ -9,18 +9,9 @@
 
 mod common;
 
-use common::{repo_path, state};
-use lwrd::control::{Controller, Desired, Hierarchy, HierarchyConfig, Law};
-use lwrd::model::{Model, ModelConfig};
+use common::{controller, state};
+use lwrd::control::{Desired, Law};
 use nalgebra::{SVector, UnitQuaternion, Vector3};
-
-fn controller<const N: usize>(hierarchy: &str, law: Law) -> Controller<N> {
-    let config = HierarchyConfig::load(&repo_path(hierarchy)).unwrap();
-    let model: Model<N> =
-        ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
-    let h = Hierarchy::new(&config, &model).unwrap();
-    Controller::new(model, h, law)
-}
 
 const LAWS: [Law; 4] = [
     Law::Hierarchical { gamma: true, compensate_external: false },

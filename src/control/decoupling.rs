@@ -267,8 +267,9 @@ impl<const N: usize> Decoupling<N> {
     /// is not physical.
     ///
     /// # Real-time
-    /// No allocation; nine dense N×N products, eleven that skip the zeros of `B`, `Ḃ`, `Λ`,
-    /// `S` (block triangular or block diagonal by construction), two triangular solves.
+    /// No allocation; fourteen dense N×N products, seven that skip the zeros of a right
+    /// operand structured by construction (`U⁻¹`, `S⁻¹`, `Λ`, `B`, `Bᵀ`), the Cholesky
+    /// factor of `M` and two triangular inverses.
     pub fn update(
         &mut self,
         hierarchy: &Hierarchy<N>,

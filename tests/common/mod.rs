@@ -58,6 +58,20 @@ pub fn close<const R: usize, const C: usize>(
     (a - b).norm() <= rel * a.norm().max(b.norm()) + abs
 }
 
+/// A controller on the shipped hierarchy file `hierarchy` (relative to the repository) and
+/// the model it names.
+pub fn controller<const N: usize>(
+    hierarchy: &str,
+    law: lwrd::control::Law,
+) -> lwrd::control::Controller<N> {
+    use lwrd::control::{Controller, Hierarchy, HierarchyConfig};
+    let config = HierarchyConfig::load(&repo_path(hierarchy)).unwrap();
+    let model: Model<N> =
+        lwrd::model::ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
+    let h = Hierarchy::new(&config, &model).unwrap();
+    Controller::new(model, h, law)
+}
+
 /// A state inside the limits from unit-interval samples: `q` within 95 % of the position
 /// range, `dq` within the velocity limits.
 pub fn state<const N: usize>(
