@@ -1,7 +1,7 @@
 //! `lwrd bench loop --baseline` from the outside: one invocation runs the bare echo loop,
-//! the daemon and the hot law step, and reports the four ratios with their targets; every
-//! figure is there and consistent, the hypervisor's steal included (no timing is asserted:
-//! these are benchmarks). Bad durations are refused naming the flag.
+//! the daemon, the hot law step and the hot cycle, and reports the four ratios with their
+//! targets; every figure is there and consistent, the hypervisor's steal included (no
+//! timing is asserted: these are benchmarks). Bad durations are refused naming the flag.
 
 use std::process::{Command, Output};
 
@@ -33,7 +33,7 @@ fn bench_without_a_krc_fault() -> Output {
 }
 
 #[test]
-fn the_baseline_reports_the_echo_the_daemon_the_hot_step_and_their_ratios() {
+fn the_baseline_reports_the_echo_the_daemon_the_hot_step_and_cycle_and_their_ratios() {
     let out = bench_without_a_krc_fault();
     assert!(out.status.success(), "{}{}", text(&out.stdout), text(&out.stderr));
     let b: serde_json::Value = serde_json::from_slice(&out.stdout)
@@ -48,6 +48,9 @@ fn the_baseline_reports_the_echo_the_daemon_the_hot_step_and_their_ratios() {
     // The hot step: 200 batches before, between and after the loops.
     assert_eq!(b["hot_step"]["count"], 600, "{}", b["hot_step"]);
     assert!(f(&b["hot_step"]["p50_us"]) > 0.0);
+    // The hot cycle (decode, session, encode, the law included) likewise.
+    assert_eq!(b["hot_cycle"]["count"], 600, "{}", b["hot_cycle"]);
+    assert!(f(&b["hot_cycle"]["p50_us"]) > 0.0);
     // The daemon held in Running, the law timed in every one of those cycles.
     let running = &b["daemon"]["running"];
     let cycles = running["cycles"].as_u64().unwrap();

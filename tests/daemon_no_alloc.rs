@@ -9,7 +9,7 @@ mod common;
 
 use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, violation_count};
 use common::repo_path;
-use fri_protocol::{CMD_SIZE, ControlStrategy, FriState, Header, MsrDatagram, Quality};
+use fri_protocol::{CMD_SIZE, FriState, MsrDatagram};
 use lwrd::daemon::{Request, State};
 use lwrd::trajectory::{Plan, Upload};
 use std::hint::black_box;
@@ -28,14 +28,7 @@ fn steady_cycles_do_not_allocate() {
     let hierarchy = session.controller().hierarchy().clone();
     let (plan, _) = Plan::build(&upload, &hierarchy, &model, &config.trajectory).unwrap();
     let q0: [f32; 7] = [-0.7, -0.554, 0.22, 1.45, -0.24, -1.1, 0.4];
-    let mut msr = MsrDatagram { header: Header::msr(0, 0), ..MsrDatagram::default() };
-    msr.interface.state = FriState::Monitor;
-    msr.interface.quality = Quality::Perfect;
-    msr.interface.desired_msr_sample_time = 0.001;
-    msr.robot.power = 0x7F;
-    msr.robot.control = ControlStrategy::JointImpedance;
-    msr.data.msr_jnt_pos = q0;
-    msr.data.cmd_jnt_pos = q0;
+    let mut msr = MsrDatagram::standing(q0, 0);
     let mut seq = 0u16;
     let mut next = |msr: &mut MsrDatagram, k: usize| {
         seq = seq.wrapping_add(1);

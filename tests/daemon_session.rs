@@ -5,7 +5,7 @@
 mod common;
 
 use common::repo_path;
-use fri_protocol::{CommandFlags, ControlStrategy, FriState, Header, MsrDatagram, Quality};
+use fri_protocol::{CommandFlags, FriState, MsrDatagram, Quality};
 use lwrd::control::{Controller, Hierarchy, HierarchyConfig, Law, VelocityEstimator};
 use lwrd::daemon::{Fault, Request, Session, SessionConfig, State, krl};
 use lwrd::model::{Model, ModelConfig};
@@ -46,14 +46,10 @@ impl Krc {
 
     fn msr(&mut self) -> MsrDatagram {
         self.seq = self.seq.wrapping_add(1);
-        let mut m = MsrDatagram { header: Header::msr(self.seq, 0), ..MsrDatagram::default() };
+        let mut m = MsrDatagram::standing(self.q, self.seq);
         m.interface.state = self.state;
         m.interface.quality = self.quality;
-        m.interface.desired_msr_sample_time = 0.001;
         m.robot.power = self.power;
-        m.robot.control = ControlStrategy::JointImpedance;
-        m.data.msr_jnt_pos = self.q;
-        m.data.cmd_jnt_pos = self.q;
         m.data.cmd_jnt_pos_fri_offset = [0.001; 7];
         m.data.gravity = [0.0, 29.4, 1.7, -11.8, 0.34, 0.01, 0.001];
         m

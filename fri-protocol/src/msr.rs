@@ -157,6 +157,21 @@ impl Default for MsrDatagram {
 }
 
 impl MsrDatagram {
+    /// A measurement of a robot standing at `q` \[rad\] (commanded there too), counter
+    /// `seq`: monitor mode, quality perfect, a 1 ms period, all seven drives powered, joint
+    /// impedance; everything else zero. A scripted KRC's datagram, for tests and benchmarks.
+    pub fn standing(q: [f32; NUM_JOINTS], seq: u16) -> Self {
+        let mut m = Self { header: Header::msr(seq, 0), ..Self::default() };
+        m.interface.state = FriState::Monitor;
+        m.interface.quality = Quality::Perfect;
+        m.interface.desired_msr_sample_time = 0.001;
+        m.robot.power = 0x7F;
+        m.robot.control = ControlStrategy::JointImpedance;
+        m.data.msr_jnt_pos = q;
+        m.data.cmd_jnt_pos = q;
+        m
+    }
+
     /// Decodes a received UDP payload.
     ///
     /// # Errors

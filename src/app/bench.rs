@@ -1,14 +1,16 @@
 //! `lwrd bench loop`: the loop's timing against the simulated KRC on its real-time clock
 //! over loopback (also the `loop` item of `lwrd check`), where each cycle's time goes, and
-//! with `--baseline` the same against a bare echo loop and the hot law step, measured in
-//! one invocation.
+//! with `--baseline` the same against a bare echo loop, the hot law step and the hot
+//! cycle, measured in one invocation.
 
 use super::Result;
 use super::config::{Config, ConfigArgs};
 use super::demo::spawn_peer;
-use crate::daemon::{CycleRecord, Daemon, DaemonError, N, Request, State, Status};
+use crate::daemon::{CycleRecord, Daemon, DaemonError, N, Request, Session, State, Status};
 use crate::sim::peer::{Clock, Overrides, Peer, PeerError, SimConfig, Summary};
+use fri_protocol::{CMD_SIZE, FriState, MSR_SIZE, MsrDatagram};
 use nalgebra::SVector;
+use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -23,8 +25,8 @@ pub struct BenchArgs {
     /// Seconds to hold engaged (and, with `--baseline`, to run the echo).
     #[arg(long, default_value_t = 60.0, value_parser = seconds)]
     pub seconds: f64,
-    /// A bare echo loop and the daemon in the same invocation, the hot law step before,
-    /// between and after them, and the ratios.
+    /// A bare echo loop and the daemon in the same invocation, the hot law step and the
+    /// hot cycle before, between and after them, and the ratios.
     #[arg(long)]
     pub baseline: bool,
     /// Print JSON instead of a table.
@@ -131,6 +133,7 @@ fn print_baseline(b: &BaselineBench) {
     );
     print_header();
     print_row("hot law step, same pose [µs]", &b.hot_step);
+    print_row("hot cycle (decode, session, encode) [µs]", &b.hot_cycle);
     println!("bare echo loop (no session, no law), {} cycles [µs]:", b.echo.cycles);
     print_row("packet-in to packet-out", &b.echo.latency);
     print_row("compute (decode to encoded)", &b.echo.compute);
@@ -153,6 +156,11 @@ fn print_baseline(b: &BaselineBench) {
             if r.value <= r.target { "ok" } else { "MISSED" }
         );
     }
+    println!(
+        "{:<52} {:>8.2}          (what the loop adds to the work)",
+        "compute p50 / hot cycle p50",
+        b.daemon.running.compute.p50_us / b.hot_cycle.p50_us
+    );
 }
 
 /// Waits (up to a minute) until the session is in `state`; a fault ends the wait at once.
@@ -528,6 +536,58 @@ fn hot_step(config: &Config, q: &[f64; N], dq: &[f64; N], batches: &mut Vec<f64>
     Ok(())
 }
 
+/// The hot cycle: a session of the daemon's configuration, engaged and holding at `q`
+/// against measurements of a robot standing there, each decoded from its bytes, answered
+/// ([`Session::on_measurement`]) and encoded, back to back: the loop's compute with nothing
+/// else running (no socket, no sleep, nothing else in the caches). In batches of 100 (their
+/// datagrams encoded beforehand), the per-cycle time of each of 200 batches, after the
+/// engage and 2000 cycles of warm-up, appended to `batches` \[µs\].
+///
+/// # Errors
+/// The configuration's; the session faulted or did not reach `Running`.
+fn hot_cycle(config: &Config, q: &[f64; N], batches: &mut Vec<f64>) -> Result<()> {
+    let (_, mut session) = config.daemon.build()?;
+    let mut msr = MsrDatagram::standing(q.map(|x| x as f32), 0);
+    let mut datagrams = vec![[0u8; MSR_SIZE]; 100];
+    let mut out = [0u8; CMD_SIZE];
+    let mut seq = 0u16;
+    let mut batch = |session: &mut Session, msr: &mut MsrDatagram| -> Result<f64> {
+        for d in &mut datagrams {
+            seq = seq.wrapping_add(1);
+            msr.header.send_seq_count = seq;
+            msr.encode(d);
+        }
+        let start = Instant::now();
+        for d in &datagrams {
+            let m = MsrDatagram::decode(black_box(d))?;
+            if let Some(cmd) = session.on_measurement(&m, None) {
+                cmd.encode(&mut out);
+                black_box(&out);
+            }
+        }
+        Ok(start.elapsed().as_secs_f64() * 1e6 / 100.0)
+    };
+    batch(&mut session, &mut msr)?;
+    session.request(Request::Start);
+    msr.interface.state = FriState::Command;
+    // The blend-in (at most `session.blend_time`, 10 s) and the warm-up.
+    let mut warm_up = 0;
+    while session.state() != State::Running || warm_up < 20 {
+        if let Some(fault) = session.fault() {
+            return Err(format!("the hot cycle's session faulted: {fault}").into());
+        }
+        if session.counters().cycles > 20_000 {
+            return Err(format!("the hot cycle's session stayed {:?}", session.state()).into());
+        }
+        warm_up += usize::from(session.state() == State::Running);
+        batch(&mut session, &mut msr)?;
+    }
+    for _ in 0..200 {
+        batches.push(batch(&mut session, &mut msr)?);
+    }
+    Ok(())
+}
+
 /// One figure of the baseline comparison against its target.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Ratio {
@@ -544,6 +604,8 @@ pub struct Ratio {
 pub struct BaselineBench {
     /// The hot law step (per step, over the batches before, between and after the loops).
     pub hot_step: Percentiles,
+    /// The hot cycle (per cycle, over the batches before, between and after the loops).
+    pub hot_cycle: Percentiles,
     /// The bare echo loop.
     pub echo: EchoBench,
     /// The daemon.
@@ -553,8 +615,8 @@ pub struct BaselineBench {
 }
 
 /// `lwrd bench loop --baseline`: the bare echo for `seconds`, then the daemon for
-/// `seconds`, the hot law step before, between (at the start pose) and after them (at the
-/// daemon's last pose), pooled, and the ratios: in-loop
+/// `seconds`, the hot law step and the hot cycle before, between (at the start pose) and
+/// after them (at the daemon's last pose), each pooled, and the ratios: in-loop
 /// compute p50 and p99.9 against the hot step (targets 1.5 and 3), the latency's p50 above
 /// the echo's in hot steps (1.5) and its p99.9 against the echo's (1.3).
 ///
@@ -567,10 +629,12 @@ pub fn bench_baseline(config: &Config, sim_config: &Path, seconds: f64) -> Resul
     // 20 s did not. The LWR's start pose first (the law's cost does not depend on the
     // pose away from singularities), the daemon's last pose after.
     let start = crate::model::LWR_Q0;
-    let mut batches = Vec::with_capacity(600);
+    let (mut batches, mut cycles) = (Vec::with_capacity(600), Vec::with_capacity(600));
     hot_step(config, &start, &[0.0; N], &mut batches)?;
+    hot_cycle(config, &start, &mut cycles)?;
     let echo = bench_echo(config, sim_config, seconds)?;
     hot_step(config, &start, &[0.0; N], &mut batches)?;
+    hot_cycle(config, &start, &mut cycles)?;
     let daemon = bench_loop(config, sim_config, seconds)?;
     let Some((q, dq)) = daemon.last else {
         return Err(
@@ -578,6 +642,7 @@ pub fn bench_baseline(config: &Config, sim_config: &Path, seconds: f64) -> Resul
         );
     };
     hot_step(config, &q, &dq, &mut batches)?;
+    hot_cycle(config, &q, &mut cycles)?;
     let hot = Percentiles::of(batches);
     let (run, step) = (&daemon.running, hot.p50_us);
     let ratios = vec![
@@ -598,7 +663,7 @@ pub fn bench_baseline(config: &Config, sim_config: &Path, seconds: f64) -> Resul
             target: 1.3,
         },
     ];
-    Ok(BaselineBench { hot_step: hot, echo, daemon, ratios })
+    Ok(BaselineBench { hot_step: hot, hot_cycle: Percentiles::of(cycles), echo, daemon, ratios })
 }
 
 #[cfg(test)]
