@@ -262,11 +262,11 @@ fn fri_section_defaults_parse_and_validation_names_key_and_value() {
     assert!(unknown.contains("port"), "{unknown}");
 
     assert_eq!(config.busy_poll_us, 100);
-    FriSocketConfig { busy_poll_us: 250, ..config.clone() }.validate().unwrap();
+    FriSocketConfig { busy_poll_us: 1000, ..config.clone() }.validate().unwrap();
     let cases: [(FriSocketConfig, &str); 7] = [
         (
-            FriSocketConfig { busy_poll_us: 251, ..config.clone() },
-            "fri.busy_poll_us = 251: must be in 0..=250 [µs]",
+            FriSocketConfig { busy_poll_us: 1001, ..config.clone() },
+            "fri.busy_poll_us = 1001: must be in 0..=1000 [µs]",
         ),
         (
             FriSocketConfig { receive_timeout_ms: 0, ..config.clone() },
@@ -355,6 +355,54 @@ fn busy_polling_calls_the_hook_as_the_window_opens_and_takes_the_datagram() {
         }
     }
     assert_eq!(seen, 1, "in twenty attempts the window never opened before the datagram");
+}
+
+/// A window wider than the wait before it (900 µs, the datagram expected in 500 µs) is open
+/// as the wait begins: the wait never sleeps, the hook runs at once and then at least 20 µs
+/// apart, and the poll takes the datagram. As above, one of up to twenty
+/// attempts must have run the hook before the datagram came.
+#[test]
+fn a_window_open_as_the_wait_begins_calls_the_hook_at_once() {
+    let mut socket = busy_polling(1000, 900);
+    let local = socket.local_addr();
+    let robot = std::sync::Arc::new(peer());
+    let mut buf = [0u8; 64];
+    let interval = Duration::from_micros(20);
+    let mut seen = 0;
+    for _ in 0..20 {
+        let expected = Instant::now() + Duration::from_micros(500);
+        let sender = std::thread::spawn({
+            let robot = robot.clone();
+            move || {
+                while Instant::now() < expected {
+                    std::hint::spin_loop();
+                }
+                robot.send_to(b"measurement", local).unwrap();
+            }
+        });
+        socket.expect(expected);
+        let start = Instant::now();
+        let mut opened = Vec::new();
+        let got = socket.recv_with(&mut buf, || opened.push(Instant::now())).unwrap();
+        sender.join().unwrap();
+        assert_eq!(&buf[..got.len], b"measurement");
+        assert!(opened.len() <= 1 + 480 / 20, "the hook ran {} times", opened.len());
+        for w in opened.windows(2) {
+            assert!(w[1] - w[0] >= interval, "two runs {:?} apart", w[1] - w[0]);
+        }
+        if let Some(&last) = opened.last() {
+            assert!(got.at >= last, "the datagram was taken before the hook ran");
+        }
+        // Once the wait began well before the datagram, the hook ran within 100 µs of it.
+        if start + Duration::from_micros(200) <= expected
+            && got.at >= expected
+            && opened.first().is_some_and(|&first| first <= start + Duration::from_micros(100))
+        {
+            seen += 1;
+            break;
+        }
+    }
+    assert_eq!(seen, 1, "in twenty attempts the hook never ran at once");
 }
 
 #[test]

@@ -11,7 +11,7 @@
 //! | `kernel` | PREEMPT_RT (`/sys/kernel/realtime` or `uname -v`) | not, `require_rt = false` | not, `require_rt = true` |
 //! | `clocksource` | `tsc` | anything else, or unknown | |
 //! | `cpu-governor` | `performance` on the CPUs the RT thread may use | another governor, or no cpufreq | |
-//! | `isolated-cpus` | `rt.cpu` is in `/sys/devices/system/cpu/isolated` | not isolated, or `rt.cpu` unset | `rt.cpu` offline, `require_rt = true` |
+//! | `isolated-cpus` | `rt.cpu` is in `/sys/devices/system/cpu/isolated` | not isolated, or `rt.cpu` unset | `rt.cpu` offline, or not isolated (or unset) with a busy-poll window wider than [`SHARED_CPU_BUSY_POLL_US`] (the thread would spin most of every period on a shared CPU), `require_rt = true` |
 //! | `fri-port` | `fri.bind` binds with its options | an option refused (DSCP, `SO_PRIORITY`) | in use, or not bindable |
 //! | `fri-robot` | `fri.robot` is set: only the KRC takes part in the FRI session | unset: the first source to send a valid measurement takes the session | unset, `require_rt = true` (`lwrd run` refuses to start) |
 //! | `loop` | the daemon against the simulated KRC over loopback in real time ([`bench_loop`]): latency p99.9 ≤ 300 µs, no cycle missed, none later than 1 ms, no fault | a missed or late cycle | p99.9 > 300 µs, more than 3 misses in a row, or a fault, also one before the hold began (WARN with `require_rt = false`); the loop does not run (configuration, socket, RT thread refused) |
@@ -24,7 +24,9 @@
 use super::bench::{LoopBench, bench_loop};
 use super::config::{Config, ConfigArgs};
 use crate::daemon::{ConfigError, DaemonConfig, DaemonError};
-use crate::rt::{self, Errno, FriSocket, FriSocketConfig, RtConfig, SocketError};
+use crate::rt::{
+    self, Errno, FriSocket, FriSocketConfig, RtConfig, SHARED_CPU_BUSY_POLL_US, SocketError,
+};
 use serde::Serialize;
 use serde_json::{Map, Value, json};
 use std::fmt;
@@ -202,7 +204,7 @@ pub fn check(
         check_kernel(require_rt),
         check_clocksource(),
         check_governor(&rt),
-        check_isolation(&rt),
+        check_isolation(&rt, fri.busy_poll_us),
         check_fri_port(&fri),
         check_fri_robot(&fri, require_rt),
     ];
@@ -524,18 +526,36 @@ fn check_governor(rt: &RtConfig) -> Item {
     }
 }
 
-fn check_isolation(rt: &RtConfig) -> Item {
+fn check_isolation(rt: &RtConfig, busy_poll_us: u64) -> Item {
     let isolated = cpu_list("/sys/devices/system/cpu/isolated");
     let nohz = cpu_list("/sys/devices/system/cpu/nohz_full");
     let online = cpu_list("/sys/devices/system/cpu/online");
-    let details =
-        json!({ "rt_cpu": rt.cpu, "isolated": isolated, "nohz_full": nohz, "online": online });
+    let details = json!({
+        "rt_cpu": rt.cpu,
+        "isolated": isolated,
+        "nohz_full": nohz,
+        "online": online,
+        "busy_poll_us": busy_poll_us,
+    });
     let lists = format!("isolated {isolated:?}, nohz_full {nohz:?}, online {online:?}");
+    // A window this wide spins most of every period: on a shared CPU, at SCHED_FIFO, that
+    // starves whatever else runs there.
+    let (shared, spinning) = if busy_poll_us > SHARED_CPU_BUSY_POLL_US {
+        (
+            degraded(rt.require_rt),
+            format!(
+                "; fri.busy_poll_us = {busy_poll_us} spins most of every period, which wants a \
+                 core of its own"
+            ),
+        )
+    } else {
+        (Verdict::Warn, String::new())
+    };
     match rt.cpu {
         None => item(
             "isolated-cpus",
-            Verdict::Warn,
-            format!("rt.cpu unset: the RT thread is not pinned; {lists}"),
+            shared,
+            format!("rt.cpu unset: the RT thread is not pinned{spinning}; {lists}"),
             details,
         ),
         Some(cpu) if !online.is_empty() && !online.contains(&cpu) => item(
@@ -555,10 +575,10 @@ fn check_isolation(rt: &RtConfig) -> Item {
         }
         Some(cpu) => item(
             "isolated-cpus",
-            Verdict::Warn,
+            shared,
             format!(
                 "rt.cpu = {cpu} is not isolated (kernel command line isolcpus={cpu} \
-                 nohz_full={cpu}); {lists}"
+                 nohz_full={cpu}){spinning}; {lists}"
             ),
             details,
         ),

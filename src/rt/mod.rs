@@ -123,8 +123,8 @@ pub use channels::{
     Backlog, ChannelError, HostEnd, PayloadPoll, QueueConfig, RtEnd, prefault, rt_channels,
 };
 pub use socket::{
-    BusyPollCounts, FriSocket, FriSocketConfig, Received, RecvError, RobotAddr, SendError,
-    SocketError, SocketReport,
+    BusyPollCounts, FriSocket, FriSocketConfig, Received, RecvError, RobotAddr,
+    SHARED_CPU_BUSY_POLL_US, SendError, SocketError, SocketReport,
 };
 pub use stats::{
     CycleTimes, Histogram, HistogramSummary, StatsError, TIMING_BINS, TimingHistogram, TimingStats,

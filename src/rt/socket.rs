@@ -24,6 +24,16 @@
 //! (docs/performance.md). The cost is at most 2W of one CPU per period, about W when the
 //! datagrams come on time; [`BusyPollCounts`] says how many windows caught theirs.
 //!
+//! A window as wide as the period (W up to [`MAX_BUSY_POLL_US`], e.g. 900 µs at 1 kHz) is
+//! open when the wait begins, right after the cycle before has sent: the thread then never
+//! sleeps, and the hook runs at the first poll that finds nothing. Half a period of sleep
+//! already costs the law what a whole one does (W = 500 µs: the in-loop law 7.2 µs at the
+//! median, as at 100 µs), so only a window near the period brings the law near its hot
+//! figure: with W = 900 µs the in-loop compute's p50 was 1.18–1.24 times the hot law step
+//! in three `lwrd bench loop --baseline` runs, against 2.05–2.24 at 100 and 500 µs
+//! (docs/performance.md). It takes a whole CPU: above [`SHARED_CPU_BUSY_POLL_US`] the RT
+//! thread wants a core of its own (`rt.cpu` isolated), which `lwrd check` reports.
+//!
 //! # Real-time
 //!
 //! [`FriSocket::recv`] is a `ppoll` (or, busy-polling, a run of them with a zero timeout and
@@ -52,9 +62,14 @@ pub const DEFAULT_RECEIVE_TIMEOUT_MS: u64 = 5;
 pub const MAX_RECEIVE_TIMEOUT_MS: u64 = 1000;
 /// Default DSCP of the datagrams sent: 46, Expedited Forwarding.
 pub const DEFAULT_DSCP: u8 = 46;
-/// Longest busy-poll window accepted \[µs\]: a quarter of the fastest FRI period (1 ms), so
-/// that the thread sleeps at least half of every period.
-pub const MAX_BUSY_POLL_US: u64 = 250;
+/// Longest busy-poll window accepted \[µs\]: the fastest FRI period (1 ms). A window that
+/// wide opens as soon as the cycle before has sent, so the thread never sleeps while the
+/// datagrams come on time: it takes a whole CPU. Above [`SHARED_CPU_BUSY_POLL_US`] give the
+/// RT thread a core of its own (`rt.cpu` on an isolated CPU; `lwrd check` says so).
+pub const MAX_BUSY_POLL_US: u64 = 1000;
+/// Widest busy-poll window that still lets the thread sleep at least half of a 1 ms period
+/// \[µs\]; wider windows are for an RT thread on a core of its own.
+pub const SHARED_CPU_BUSY_POLL_US: u64 = 250;
 /// How often the hook of [`FriSocket::recv_with`] runs again while a window polls (and
 /// how long before the expected datagram it stops).
 const REHEARSAL_INTERVAL: Duration = Duration::from_micros(20);
@@ -146,7 +161,7 @@ pub struct FriSocketConfig {
     pub robot: Option<RobotAddr>,
     /// How long one `recv` waits \[ms\], 1..=1000. Default 5.
     pub receive_timeout_ms: u64,
-    /// Busy-poll window \[µs\], 0..=250: `recv` polls without sleeping from this long before
+    /// Busy-poll window \[µs\], 0..=1000: `recv` polls without sleeping from this long before
     /// the next measurement's expected arrival to this long after it (module docs). 0 = never
     /// busy-poll. Default [`DEFAULT_BUSY_POLL_US`].
     pub busy_poll_us: u64,
@@ -195,8 +210,7 @@ impl FriSocketConfig {
                 "fri.busy_poll_us",
                 self.busy_poll_us,
                 format!(
-                    "must be in 0..={MAX_BUSY_POLL_US} [µs] (the thread must sleep most of a 1 ms \
-                     period)"
+                    "must be in 0..={MAX_BUSY_POLL_US} [µs] (at most the fastest FRI period, 1 ms)"
                 ),
             ));
         }
@@ -660,17 +674,16 @@ impl FriSocket {
         let Some((from, at, until)) = spin.filter(|(from, _, until)| from < until) else {
             return self.poll(self.timeout);
         };
-        let mut rehearsed = None;
         if from > start {
             match self.poll(from - start) {
-                Err(RecvError::Timeout) => {
-                    on_window();
-                    rehearsed = Some(Instant::now());
-                }
+                Err(RecvError::Timeout) => {}
                 ready => return ready,
             }
         }
         self.busy_poll_counts.windows += 1;
+        // The hook is due as the window opens (or, when the wait began inside it, at the
+        // first poll that finds nothing), then every `REHEARSAL_INTERVAL`.
+        let mut hook_due = from;
         loop {
             match self.poll(Duration::ZERO) {
                 Err(RecvError::Timeout) => {}
@@ -685,12 +698,9 @@ impl FriSocket {
                 self.busy_poll_counts.missed += 1;
                 return self.poll(deadline.saturating_duration_since(now));
             }
-            if let Some(last) = rehearsed
-                && now >= last + REHEARSAL_INTERVAL
-                && now + REHEARSAL_INTERVAL <= at
-            {
+            if now >= hook_due && now + REHEARSAL_INTERVAL <= at {
                 on_window();
-                rehearsed = Some(Instant::now());
+                hook_due = Instant::now() + REHEARSAL_INTERVAL;
             }
             std::hint::spin_loop();
         }
