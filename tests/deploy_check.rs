@@ -293,20 +293,20 @@ fn require_rt_where_sched_fifo_is_impossible_fails() {
     assert_eq!(code, 1);
 }
 
-/// A busy-poll window wider than a shared CPU allows (900 µs: the thread spins most of every
+/// A busy-poll window wider than a shared CPU allows (800 µs: the thread spins most of every
 /// period) on an RT thread that is not pinned to an isolated core FAILs `isolated-cpus` where
 /// real time is required, the reason naming the window.
 #[test]
 fn a_wide_busy_poll_window_on_a_shared_cpu_fails_where_real_time_is_required() {
     let _turn = LOOP.lock().unwrap_or_else(|e| e.into_inner());
-    let extra = "[rt]\nrequire_rt = true\n[fri]\nbind = \"127.0.0.1:0\"\nbusy_poll_us = 900";
+    let extra = "[rt]\nrequire_rt = true\n[fri]\nbind = \"127.0.0.1:0\"\nbusy_poll_us = 800";
     let path = config("wide-window", &urdf(), extra);
     let (code, report) = check(&mut lwrd(), &path, &repo_path("config/sim.toml"), "0.5");
     let isolation = item(&report, "isolated-cpus");
     assert_eq!(isolation["verdict"], "FAIL", "{isolation:#}");
-    assert_eq!(isolation["details"]["busy_poll_us"], 900, "{isolation:#}");
+    assert_eq!(isolation["details"]["busy_poll_us"], 800, "{isolation:#}");
     let reason = isolation["reason"].as_str().unwrap();
-    assert!(reason.contains("fri.busy_poll_us = 900 spins most of every period"), "{reason}");
+    assert!(reason.contains("fri.busy_poll_us = 800 spins most of every period"), "{reason}");
     assert_eq!(code, 1, "{report:#}");
 }
 

@@ -262,11 +262,11 @@ fn fri_section_defaults_parse_and_validation_names_key_and_value() {
     assert!(unknown.contains("port"), "{unknown}");
 
     assert_eq!(config.busy_poll_us, 100);
-    FriSocketConfig { busy_poll_us: 1000, ..config.clone() }.validate().unwrap();
+    FriSocketConfig { busy_poll_us: 850, ..config.clone() }.validate().unwrap();
     let cases: [(FriSocketConfig, &str); 7] = [
         (
-            FriSocketConfig { busy_poll_us: 1001, ..config.clone() },
-            "fri.busy_poll_us = 1001: must be in 0..=1000 [µs]",
+            FriSocketConfig { busy_poll_us: 851, ..config.clone() },
+            "fri.busy_poll_us = 851: must be in 0..=850 [µs]",
         ),
         (
             FriSocketConfig { receive_timeout_ms: 0, ..config.clone() },
@@ -357,13 +357,13 @@ fn busy_polling_calls_the_hook_as_the_window_opens_and_takes_the_datagram() {
     assert_eq!(seen, 1, "in twenty attempts the window never opened before the datagram");
 }
 
-/// A window wider than the wait before it (900 µs, the datagram expected in 500 µs) is open
+/// A window wider than the wait before it (800 µs, the datagram expected in 500 µs) is open
 /// as the wait begins: the wait never sleeps, the hook runs at once and then at least 20 µs
 /// apart, and the poll takes the datagram. As above, one of up to twenty
 /// attempts must have run the hook before the datagram came.
 #[test]
 fn a_window_open_as_the_wait_begins_calls_the_hook_at_once() {
-    let mut socket = busy_polling(1000, 900);
+    let mut socket = busy_polling(1000, 800);
     let local = socket.local_addr();
     let robot = std::sync::Arc::new(peer());
     let mut buf = [0u8; 64];

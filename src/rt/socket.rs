@@ -24,15 +24,15 @@
 //! (docs/performance.md). The cost is at most 2W of one CPU per period, about W when the
 //! datagrams come on time; [`BusyPollCounts`] says how many windows caught theirs.
 //!
-//! A window as wide as the period (W up to [`MAX_BUSY_POLL_US`], e.g. 900 µs at 1 kHz) is
-//! open when the wait begins, right after the cycle before has sent: the thread then never
-//! sleeps, and the hook runs at the first poll that finds nothing. Half a period of sleep
-//! already costs the law what a whole one does (W = 500 µs: the in-loop law 7.2 µs at the
-//! median, as at 100 µs), so only a window near the period brings the law near its hot
-//! figure: with W = 900 µs the in-loop compute's p50 was 1.18–1.24 times the hot law step
-//! in three `lwrd bench loop --baseline` runs, against 2.05–2.24 at 100 and 500 µs
-//! (docs/performance.md). It takes a whole CPU: above [`SHARED_CPU_BUSY_POLL_US`] the RT
-//! thread wants a core of its own (`rt.cpu` isolated), which `lwrd check` reports.
+//! Half a period of sleep already costs the law what a whole one does (W = 500 µs: the
+//! in-loop law 7.2 µs at the median, as at 100 µs), so only a window near the period brings
+//! the law near its hot figure: at W = 800–850 µs the thread sleeps a sixth to a tenth of the
+//! period, and the in-loop compute's p50 was 1.20–1.21 times the hot law step in four
+//! `lwrd bench loop --baseline` runs, against 1.39–2.24 at 100 µs (docs/performance.md).
+//! Such a window takes most of a CPU: above [`SHARED_CPU_BUSY_POLL_US`] the RT thread wants
+//! a core of its own (`rt.cpu` isolated), which `lwrd check` reports. A window that is open
+//! when the wait begins (a cycle that ran late, or a wide window) polls from the start and
+//! runs the hook at its first poll that finds nothing.
 //!
 //! # Real-time
 //!
@@ -62,11 +62,14 @@ pub const DEFAULT_RECEIVE_TIMEOUT_MS: u64 = 5;
 pub const MAX_RECEIVE_TIMEOUT_MS: u64 = 1000;
 /// Default DSCP of the datagrams sent: 46, Expedited Forwarding.
 pub const DEFAULT_DSCP: u8 = 46;
-/// Longest busy-poll window accepted \[µs\]: the fastest FRI period (1 ms). A window that
-/// wide opens as soon as the cycle before has sent, so the thread never sleeps while the
-/// datagrams come on time: it takes a whole CPU. Above [`SHARED_CPU_BUSY_POLL_US`] give the
-/// RT thread a core of its own (`rt.cpu` on an isolated CPU; `lwrd check` says so).
-pub const MAX_BUSY_POLL_US: u64 = 1000;
+/// Longest busy-poll window accepted \[µs\]: the thread still sleeps about a tenth of a 1 ms
+/// period after its cycle, so that it stays under the kernel's RT throttling (95 % of each
+/// CPU-second at SCHED_FIFO by default). Spinning the whole period (1000 µs) was throttled
+/// within a second, 3 runs of 3 (`sched: RT throttling activated`; the simulated KRC
+/// faulted on the missing commands), 900 µs faulted 3 runs of 6, 700–850 µs none of 6
+/// (docs/performance.md). Above [`SHARED_CPU_BUSY_POLL_US`] give the RT thread a core of
+/// its own (`rt.cpu` on an isolated CPU; `lwrd check` says so).
+pub const MAX_BUSY_POLL_US: u64 = 850;
 /// Widest busy-poll window that still lets the thread sleep at least half of a 1 ms period
 /// \[µs\]; wider windows are for an RT thread on a core of its own.
 pub const SHARED_CPU_BUSY_POLL_US: u64 = 250;
@@ -161,7 +164,7 @@ pub struct FriSocketConfig {
     pub robot: Option<RobotAddr>,
     /// How long one `recv` waits \[ms\], 1..=1000. Default 5.
     pub receive_timeout_ms: u64,
-    /// Busy-poll window \[µs\], 0..=1000: `recv` polls without sleeping from this long before
+    /// Busy-poll window \[µs\], 0..=850: `recv` polls without sleeping from this long before
     /// the next measurement's expected arrival to this long after it (module docs). 0 = never
     /// busy-poll. Default [`DEFAULT_BUSY_POLL_US`].
     pub busy_poll_us: u64,
@@ -210,7 +213,8 @@ impl FriSocketConfig {
                 "fri.busy_poll_us",
                 self.busy_poll_us,
                 format!(
-                    "must be in 0..={MAX_BUSY_POLL_US} [µs] (at most the fastest FRI period, 1 ms)"
+                    "must be in 0..={MAX_BUSY_POLL_US} [µs] (wider, the thread would spin nearly \
+                     all of a 1 ms period and meet the kernel's RT throttling)"
                 ),
             ));
         }
