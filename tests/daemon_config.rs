@@ -141,6 +141,39 @@ fn an_unknown_section_is_refused_by_name() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A busy-poll window over 250 µs on an RT thread that is not pinned to an isolated core:
+/// refused where real time is required, the error naming the key, the value and the CPUs;
+/// a warning in the RT report where it is not, and the daemon runs.
+#[test]
+fn a_wide_busy_poll_window_wants_an_isolated_core() {
+    let mut config = common::shipped().daemon;
+    config.fri.bind = "127.0.0.1:0".parse().unwrap();
+    config.fri.robot = Some("127.0.0.1".parse().unwrap());
+    config.fri.busy_poll_us = 800;
+    config.rt.cpu = None;
+    config.rt.require_rt = true;
+    let err = lwrd::daemon::Daemon::spawn(&config).unwrap_err().to_string();
+    assert!(err.starts_with("fri.busy_poll_us = 800: a window over 250 µs"), "{err}");
+    assert!(err.contains("rt.cpu = <unset>") && err.contains("rt.require_rt = true"), "{err}");
+
+    config.rt.require_rt = false;
+    let daemon = lwrd::daemon::Daemon::spawn(&config).expect("runs without require_rt");
+    let warnings = &daemon.rt_report().warnings;
+    assert!(
+        warnings.iter().any(|w| w.starts_with("fri.busy_poll_us = 800: a window over 250 µs")
+            && w.contains("continuing because rt.require_rt = false")),
+        "{warnings:?}"
+    );
+    daemon.shutdown().unwrap();
+
+    // 250 µs is a window a shared CPU takes: no warning about it.
+    config.fri.busy_poll_us = 250;
+    let daemon = lwrd::daemon::Daemon::spawn(&config).expect("runs");
+    let warnings = &daemon.rt_report().warnings;
+    assert!(!warnings.iter().any(|w| w.contains("busy_poll_us")), "{warnings:?}");
+    daemon.shutdown().unwrap();
+}
+
 #[test]
 fn require_rt_refuses_to_start_without_the_robots_address() {
     let mut config = common::shipped().daemon;

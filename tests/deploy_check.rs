@@ -306,7 +306,14 @@ fn a_wide_busy_poll_window_on_a_shared_cpu_fails_where_real_time_is_required() {
     assert_eq!(isolation["verdict"], "FAIL", "{isolation:#}");
     assert_eq!(isolation["details"]["busy_poll_us"], 800, "{isolation:#}");
     let reason = isolation["reason"].as_str().unwrap();
-    assert!(reason.contains("fri.busy_poll_us = 800 spins most of every period"), "{reason}");
+    assert!(
+        reason.contains("fri.busy_poll_us = 800: a window over 250 µs spins most of every period"),
+        "{reason}"
+    );
+    // `lwrd run` refuses it too, so the loop does not run.
+    let l = item(&report, "loop");
+    assert_eq!(l["verdict"], "FAIL", "{l:#}");
+    assert!(l["reason"].as_str().unwrap().contains("fri.busy_poll_us = 800"), "{l:#}");
     assert_eq!(code, 1, "{report:#}");
 }
 

@@ -11,7 +11,7 @@
 //! | `kernel` | PREEMPT_RT (`/sys/kernel/realtime` or `uname -v`) | not, `require_rt = false` | not, `require_rt = true` |
 //! | `clocksource` | `tsc` | anything else, or unknown | |
 //! | `cpu-governor` | `performance` on the CPUs the RT thread may use | another governor, or no cpufreq | |
-//! | `isolated-cpus` | `rt.cpu` is in `/sys/devices/system/cpu/isolated` | not isolated, or `rt.cpu` unset | `rt.cpu` offline, or not isolated (or unset) with a busy-poll window wider than [`SHARED_CPU_BUSY_POLL_US`] (the thread would spin most of every period on a shared CPU), `require_rt = true` |
+//! | `isolated-cpus` | `rt.cpu` is in `/sys/devices/system/cpu/isolated` | not isolated, or `rt.cpu` unset | `rt.cpu` offline, or not isolated (or unset) with a busy-poll window wider than [`SHARED_CPU_BUSY_POLL_US`](crate::rt::SHARED_CPU_BUSY_POLL_US) (the thread would spin most of every period on a shared CPU), `require_rt = true` |
 //! | `fri-port` | `fri.bind` binds with its options | an option refused (DSCP, `SO_PRIORITY`) | in use, or not bindable |
 //! | `fri-robot` | `fri.robot` is set: only the KRC takes part in the FRI session | unset: the first source to send a valid measurement takes the session | unset, `require_rt = true` (`lwrd run` refuses to start) |
 //! | `loop` | the daemon against the simulated KRC over loopback in real time ([`bench_loop`]): latency p99.9 ≤ 300 µs, no cycle missed, none later than 1 ms, no fault | a missed or late cycle | p99.9 > 300 µs, more than 3 misses in a row, or a fault, also one before the hold began (WARN with `require_rt = false`); the loop does not run (configuration, socket, RT thread refused) |
@@ -24,9 +24,7 @@
 use super::bench::{LoopBench, bench_loop};
 use super::config::{Config, ConfigArgs};
 use crate::daemon::{ConfigError, DaemonConfig, DaemonError};
-use crate::rt::{
-    self, Errno, FriSocket, FriSocketConfig, RtConfig, SHARED_CPU_BUSY_POLL_US, SocketError,
-};
+use crate::rt::{self, Errno, FriSocket, FriSocketConfig, RtConfig, SocketError, cpu_list};
 use serde::Serialize;
 use serde_json::{Map, Value, json};
 use std::fmt;
@@ -460,19 +458,6 @@ fn check_clocksource() -> Item {
     }
 }
 
-/// A kernel CPU list (`0-3,5`) as indices; empty for an empty or unreadable file.
-fn cpu_list(path: &str) -> Vec<usize> {
-    let Some(text) = read_trimmed(path) else { return Vec::new() };
-    let mut cpus = Vec::new();
-    for part in text.split(',').filter(|p| !p.is_empty()) {
-        let (a, b) = part.split_once('-').unwrap_or((part, part));
-        if let (Ok(a), Ok(b)) = (a.parse::<usize>(), b.parse::<usize>()) {
-            cpus.extend(a..=b);
-        }
-    }
-    cpus
-}
-
 fn check_governor(rt: &RtConfig) -> Item {
     let cpus = match rt.cpu {
         Some(cpu) => vec![cpu],
@@ -527,7 +512,7 @@ fn check_governor(rt: &RtConfig) -> Item {
 }
 
 fn check_isolation(rt: &RtConfig, busy_poll_us: u64) -> Item {
-    let isolated = cpu_list("/sys/devices/system/cpu/isolated");
+    let isolated = cpu_list(rt::ISOLATED_CPUS);
     let nohz = cpu_list("/sys/devices/system/cpu/nohz_full");
     let online = cpu_list("/sys/devices/system/cpu/online");
     let details = json!({
@@ -538,18 +523,13 @@ fn check_isolation(rt: &RtConfig, busy_poll_us: u64) -> Item {
         "busy_poll_us": busy_poll_us,
     });
     let lists = format!("isolated {isolated:?}, nohz_full {nohz:?}, online {online:?}");
-    // A window this wide spins most of every period: on a shared CPU, at SCHED_FIFO, that
-    // starves whatever else runs there.
-    let (shared, spinning) = if busy_poll_us > SHARED_CPU_BUSY_POLL_US {
-        (
-            degraded(rt.require_rt),
-            format!(
-                "; fri.busy_poll_us = {busy_poll_us} spins most of every period, which wants a \
-                 core of its own"
-            ),
-        )
-    } else {
-        (Verdict::Warn, String::new())
+    // A wide window spins most of every period: on a shared CPU, at SCHED_FIFO, that
+    // starves whatever else runs there (`lwrd run` refuses it with require_rt).
+    let (shared, spinning) = match rt::wide_window_on_a_shared_cpu(rt, busy_poll_us) {
+        Some(reason) => {
+            (degraded(rt.require_rt), format!("; fri.busy_poll_us = {busy_poll_us}: {reason}"))
+        }
+        None => (Verdict::Warn, String::new()),
     };
     match rt.cpu {
         None => item(

@@ -87,7 +87,9 @@ impl Daemon {
     ///
     /// # Errors
     /// [`DaemonError`] naming what failed; nothing keeps running then. With
-    /// `rt.require_rt = true`, an unset `fri.robot` is refused ([`ConfigError::Value`]).
+    /// `rt.require_rt = true`, an unset `fri.robot` is refused ([`ConfigError::Value`]), and
+    /// so is a busy-poll window over [`rt::SHARED_CPU_BUSY_POLL_US`] unless `rt.cpu` is an
+    /// isolated core; with `false` the latter is a warning in [`Daemon::rt_report`].
     pub fn spawn(config: &DaemonConfig) -> Result<Self, DaemonError> {
         if config.rt.require_rt && config.fri.robot.is_none() {
             return Err(ConfigError::Value {
@@ -99,7 +101,25 @@ impl Daemon {
             }
             .into());
         }
-        Self::spawn_loop(config, false)
+        let shared_cpu = rt::wide_window_on_a_shared_cpu(&config.rt, config.fri.busy_poll_us);
+        if let Some(reason) = &shared_cpu
+            && config.rt.require_rt
+        {
+            return Err(ConfigError::Value {
+                key: "fri.busy_poll_us".into(),
+                value: config.fri.busy_poll_us.to_string(),
+                reason: format!("{reason} (rt.require_rt = true)"),
+            }
+            .into());
+        }
+        let mut daemon = Self::spawn_loop(config, false)?;
+        if let Some(reason) = shared_cpu {
+            daemon.thread.warn(format!(
+                "fri.busy_poll_us = {}: {reason} -- continuing because rt.require_rt = false",
+                config.fri.busy_poll_us
+            ));
+        }
+        Ok(daemon)
     }
 
     /// The bare echo loop of `lwrd bench loop --baseline` ([`cycle::echo`]) with everything

@@ -135,7 +135,8 @@ pub use systemd::{
     notify_status, notify_stopping, notify_watchdog, under_systemd, watchdog_interval,
 };
 pub use thread::{
-    RtConfig, RtError, RtReport, RtThread, SchedPolicy, configure_current_thread, spawn,
+    ISOLATED_CPUS, RtConfig, RtError, RtReport, RtThread, SchedPolicy, configure_current_thread,
+    cpu_list, spawn, wide_window_on_a_shared_cpu,
 };
 
 use std::fmt;

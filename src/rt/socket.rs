@@ -30,7 +30,8 @@
 //! period, and the in-loop compute's p50 was 1.20–1.21 times the hot law step in four
 //! `lwrd bench loop --baseline` runs, against 1.39–2.24 at 100 µs (docs/performance.md).
 //! Such a window takes most of a CPU: above [`SHARED_CPU_BUSY_POLL_US`] the RT thread wants
-//! a core of its own (`rt.cpu` isolated), which `lwrd check` reports. A window that is open
+//! a core of its own (`rt.cpu` isolated; [`super::wide_window_on_a_shared_cpu`], which
+//! `lwrd run` and `lwrd check` apply). A window that is open
 //! when the wait begins (a cycle that ran late, or a wide window) polls from the start and
 //! runs the hook at its first poll that finds nothing.
 //!
@@ -66,9 +67,9 @@ pub const DEFAULT_DSCP: u8 = 46;
 /// period after its cycle, so that it stays under the kernel's RT throttling (95 % of each
 /// CPU-second at SCHED_FIFO by default). Spinning the whole period (1000 µs) was throttled
 /// within a second, 3 runs of 3 (`sched: RT throttling activated`; the simulated KRC
-/// faulted on the missing commands), 900 µs faulted 3 runs of 6, 700–850 µs none of 6
+/// faulted on the missing commands), 900 µs faulted 3 runs of 6, 700–850 µs none of 9
 /// (docs/performance.md). Above [`SHARED_CPU_BUSY_POLL_US`] give the RT thread a core of
-/// its own (`rt.cpu` on an isolated CPU; `lwrd check` says so).
+/// its own (`rt.cpu` on an isolated CPU; [`super::wide_window_on_a_shared_cpu`]).
 pub const MAX_BUSY_POLL_US: u64 = 850;
 /// Widest busy-poll window that still lets the thread sleep at least half of a 1 ms period
 /// \[µs\]; wider windows are for an RT thread on a core of its own.

@@ -29,6 +29,7 @@
 //! `RLIMIT_MEMLOCK` (`LimitMEMLOCK=infinity`).
 
 use super::channels::QueueConfig;
+use super::socket::SHARED_CPU_BUSY_POLL_US;
 use super::{ConfigError, Errno};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -334,6 +335,12 @@ impl<T> RtThread<T> {
         &self.report
     }
 
+    /// Adds a warning to the report: a setting the set-up around the thread tolerated because
+    /// `rt.require_rt = false`.
+    pub(crate) fn warn(&mut self, warning: String) {
+        self.report.warnings.push(warning);
+    }
+
     /// The thread.
     pub fn thread(&self) -> &std::thread::Thread {
         self.handle.thread()
@@ -393,6 +400,43 @@ where
             let _ = handle.join();
             Err(RtError::SetupPanicked { name: name.to_owned() })
         }
+    }
+}
+
+/// Where the kernel lists the CPUs isolated from the scheduler (`isolcpus=`).
+pub const ISOLATED_CPUS: &str = "/sys/devices/system/cpu/isolated";
+
+/// A kernel CPU list file (`0-3,5`, e.g. [`ISOLATED_CPUS`]) as indices; empty for an empty
+/// or unreadable file.
+pub fn cpu_list(path: &str) -> Vec<usize> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Vec::new() };
+    let mut cpus = Vec::new();
+    for part in text.trim().split(',').filter(|p| !p.is_empty()) {
+        let (a, b) = part.split_once('-').unwrap_or((part, part));
+        if let (Ok(a), Ok(b)) = (a.parse::<usize>(), b.parse::<usize>()) {
+            cpus.extend(a..=b);
+        }
+    }
+    cpus
+}
+
+/// Why a busy-poll window of `busy_poll_us` wants a core that `config` does not give the RT
+/// thread: wider than [`SHARED_CPU_BUSY_POLL_US`] the thread spins most of every period at
+/// SCHED_FIFO, starving whatever else runs on its CPU, unless `rt.cpu` is an isolated core
+/// ([`ISOLATED_CPUS`]). `None` when the window is narrow or the core isolated.
+pub fn wide_window_on_a_shared_cpu(config: &RtConfig, busy_poll_us: u64) -> Option<String> {
+    if busy_poll_us <= SHARED_CPU_BUSY_POLL_US {
+        return None;
+    }
+    let isolated = cpu_list(ISOLATED_CPUS);
+    match config.cpu {
+        Some(cpu) if isolated.contains(&cpu) => None,
+        cpu => Some(format!(
+            "a window over {SHARED_CPU_BUSY_POLL_US} µs spins most of every period at \
+             SCHED_FIFO and wants the RT thread on an isolated core, but rt.cpu = {} and the \
+             isolated CPUs are {isolated:?} (kernel command line isolcpus=)",
+            cpu.map_or("<unset>".to_owned(), |c| c.to_string())
+        )),
     }
 }
 
