@@ -393,7 +393,8 @@ fn a_window_open_as_the_wait_begins_calls_the_hook_at_once() {
         if let Some(&last) = opened.last() {
             assert!(got.at >= last, "the datagram was taken before the hook ran");
         }
-        // Once the wait began well before the datagram, the hook ran within 100 µs of it.
+        // An attempt counts where the wait began well before the datagram, the datagram came
+        // on time, and the hook ran within 100 µs of the wait's start.
         if start + Duration::from_micros(200) <= expected
             && got.at >= expected
             && opened.first().is_some_and(|&first| first <= start + Duration::from_micros(100))

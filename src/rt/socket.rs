@@ -27,8 +27,9 @@
 //! Half a period of sleep already costs the law what a whole one does (W = 500 µs: the
 //! in-loop law 7.2 µs at the median, as at 100 µs), so only a window near the period brings
 //! the law near its hot figure: at W = 800–850 µs the thread sleeps a sixth to a tenth of the
-//! period, and the in-loop compute's p50 was 1.20–1.21 times the hot law step in four
-//! `lwrd bench loop --baseline` runs, against 1.39–2.24 at 100 µs (docs/performance.md).
+//! period, and the in-loop compute's p50 was 1.16–1.22 times the hot law step in seven
+//! `lwrd bench loop --baseline` runs, against 1.38–2.24 in nine at 100 µs
+//! (docs/performance.md).
 //! Such a window takes most of a CPU: above [`SHARED_CPU_BUSY_POLL_US`] the RT thread wants
 //! a core of its own (`rt.cpu` isolated; [`super::wide_window_on_a_shared_cpu`], which
 //! `lwrd run` and `lwrd check` apply). A window that is open
