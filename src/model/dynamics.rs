@@ -189,9 +189,27 @@ impl<const N: usize> Model<N> {
     /// (`c_k = Ṡ_k q̇_k`); outwards again `q̈_k = (u_k − U_kᵀ (A_{k−1} + c_k)) / D_k` from
     /// the base acceleration `(0, −g)`.
     ///
+    /// A chain that lies in the x-y plane (the paper's planar robot) runs the same algorithm
+    /// on the plane's three coordinates, with the same result to the bit (`planar`).
+    ///
     /// # Real-time
     /// No allocation.
     pub fn forward_dynamics<T: Real>(
+        &self,
+        q: &SVector<T, N>,
+        dq: &SVector<T, N>,
+        tau: &SVector<T, N>,
+    ) -> Option<SVector<T, N>> {
+        if self.planar {
+            self.planar_forward_dynamics(q, dq, tau)
+        } else {
+            self.spatial_forward_dynamics(q, dq, tau)
+        }
+    }
+
+    /// [`Model::forward_dynamics`] in 6-vectors, for any chain.
+    #[inline(always)]
+    pub(crate) fn spatial_forward_dynamics<T: Real>(
         &self,
         q: &SVector<T, N>,
         dq: &SVector<T, N>,

@@ -31,6 +31,7 @@
 mod config;
 mod dynamics;
 mod kinematics;
+mod planar;
 mod report;
 mod spatial;
 mod sweep;
@@ -351,6 +352,9 @@ pub struct Model<const N: usize> {
     gravity: Vector3<f64>,
     armature: [f64; N],
     payload: Option<(FrameId, Payload)>,
+    /// Whether the chain [lies in the plane](Model::lies_in_plane), so that forward dynamics
+    /// takes the planar pass; every setter keeps it up to date.
+    planar: bool,
 }
 
 /// Standard gravity [m/s²].
@@ -406,6 +410,7 @@ impl<const N: usize> Model<N> {
     /// Sets gravity [m/s²] in `base`.
     pub fn set_gravity(&mut self, gravity: Vector3<f64>) {
         self.gravity = gravity;
+        self.planar = self.lies_in_plane();
     }
 
     /// Reflected rotor inertia per joint [kg·m² or kg], added to the diagonal of `M`.
@@ -451,6 +456,7 @@ impl<const N: usize> Model<N> {
         }
         self.bodies = bodies;
         self.payload = payload;
+        self.planar = self.lies_in_plane();
         Ok(())
     }
 

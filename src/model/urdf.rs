@@ -239,7 +239,7 @@ impl<const N: usize> Model<N> {
         let mismatch = || ModelError::DofMismatch { expected: N, found };
         let joints: [Joint; N] = chain.joints.try_into().map_err(|_| mismatch())?;
         let bodies: [RigidInertia; N] = chain.bodies.try_into().map_err(|_| mismatch())?;
-        Ok(Self {
+        let mut model = Self {
             name: chain.name,
             joints,
             urdf_bodies: bodies,
@@ -248,6 +248,9 @@ impl<const N: usize> Model<N> {
             gravity: Vector3::new(0.0, 0.0, -STANDARD_GRAVITY),
             armature: [0.0; N],
             payload: None,
-        })
+            planar: false,
+        };
+        model.planar = model.lies_in_plane();
+        Ok(model)
     }
 }
