@@ -84,6 +84,10 @@ fn bench_planar6(c: &mut Criterion) {
             black_box(&ws);
         })
     });
+    let tau = SVector::from([5.0, -20.0, 10.0, 3.0, -2.0, 1.0]);
+    c.bench_function("planar6/forward_dynamics", |b| {
+        b.iter(|| model.forward_dynamics(black_box(&q), black_box(&dq), black_box(&tau)))
+    });
 }
 
 fn bench_dual(c: &mut Criterion) {

@@ -22,7 +22,7 @@ pub struct FrameKinematics<T: Real, const N: usize> {
 /// Model/Data split. Create it once at start-up; every sweep overwrites it.
 #[derive(Debug, Clone)]
 pub struct Workspace<T: Real, const N: usize, const F: usize> {
-    frame_ids: [FrameId; F],
+    pub(super) frame_ids: [FrameId; F],
     /// The forward pass (body poses, axes, velocities).
     pub kinematics: Kinematics<T, N>,
     /// The requested frames, in the order given to [`Workspace::new`].
@@ -61,7 +61,8 @@ impl<T: Real, const N: usize, const F: usize> Workspace<T, N, F> {
 
 impl<const N: usize> Model<N> {
     /// Everything a control cycle needs from the model at `(q, q̇)`, from one kinematic
-    /// sweep, into `ws`.
+    /// sweep, into `ws`. A chain that lies in the x-y plane (the paper's planar robot) sweeps
+    /// in the plane's three coordinates, with the same results to the bit (`planar`).
     ///
     /// # Panics
     /// If `ws` was made with frame ids of another model that has fewer frames.
@@ -69,6 +70,21 @@ impl<const N: usize> Model<N> {
     /// # Real-time
     /// No allocation, no locks, no system calls; O(N²) (the Coriolis matrix's entries).
     pub fn sweep<T: Real, const F: usize>(
+        &self,
+        q: &SVector<T, N>,
+        dq: &SVector<T, N>,
+        ws: &mut Workspace<T, N, F>,
+    ) {
+        if self.planar {
+            self.planar_sweep(q, dq, ws);
+        } else {
+            self.spatial_sweep(q, dq, ws);
+        }
+    }
+
+    /// [`Model::sweep`] in 6-vectors, for any chain.
+    #[inline(always)]
+    pub(crate) fn spatial_sweep<T: Real, const F: usize>(
         &self,
         q: &SVector<T, N>,
         dq: &SVector<T, N>,
