@@ -64,12 +64,9 @@ fn bench_lwr(c: &mut Criterion) {
     let mut decoupling = ctrl.decoupling;
     group.bench_function("stage_decoupling", |b| {
         b.iter(|| {
-            black_box(decoupling.update(
-                &hierarchy,
-                black_box(&m),
-                black_box(&cor),
-                Singularity::default(),
-            ));
+            // As the hierarchical law runs it: the decoupling and its rates.
+            black_box(decoupling.update(&hierarchy, black_box(&m), Singularity::default()));
+            decoupling.update_rates(&hierarchy, black_box(&cor));
             black_box(&decoupling.mu);
         })
     });

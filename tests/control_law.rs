@@ -487,3 +487,33 @@ fn model_mismatch_matches_a_changed_model() {
     assert!((c - d).norm() > 1e-6);
     assert!(close(&at_rest, &plain.step(&q, &SVector::zeros(), &desired, None).tau, 1e-12, 1e-12));
 }
+
+/// Feedback linearisation does not compute the decoupling's rates (`Ḃ`, `J̄̇`, `μ`), but its
+/// evaluation report has them: the same, to the bit, as the hierarchical law's at the same
+/// state, and as a fresh `update_rates`.
+#[test]
+fn a_feedback_linearisation_report_has_the_rates() {
+    use lwrd::control::ControlEvaluation;
+    let (model, h) = lwr();
+    let (q, dq) = state(
+        &model,
+        &[0.3, -0.2, 0.5, 0.1, -0.4, 0.6, -0.1],
+        &[0.2, 0.4, -0.3, 0.1, 0.5, -0.6, 0.3],
+    );
+    let fl = Law::FeedbackLinearisation { external_feedback: 0.0 };
+    let reports = [Law::default(), fl].map(|law| {
+        let mut c = Controller::new(model.clone(), h.clone(), law);
+        let desired = moving_desired(&mut c, &q, &[0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7]);
+        ControlEvaluation::new(&mut c, &q, &dq, &desired, None)
+    });
+    let [hierarchical, fl] = &reports;
+    assert!(fl.law.starts_with("feedback"), "{}", fl.law);
+    for (name, a, b) in [
+        ("Ḃ", &hierarchical.b_dot, &fl.b_dot),
+        ("J̄̇", &hierarchical.jbar_dot, &fl.jbar_dot),
+        ("μ", &hierarchical.mu, &fl.mu),
+    ] {
+        assert_eq!(a, b, "{name}");
+        assert!(a.iter().flatten().any(|x| *x != 0.0), "{name} is not all zero");
+    }
+}

@@ -43,6 +43,8 @@ pub struct Decoupling<const N: usize> {
     pub a_dot: SMatrix<f64, N, N>,
     /// `M⁻¹` of the controller's model.
     pub mass_matrix_inverse: SMatrix<f64, N, N>,
+    /// `W = A M⁻¹`.
+    pub w: SMatrix<f64, N, N>,
     /// `G = A M⁻¹ Aᵀ`.
     pub g: SMatrix<f64, N, N>,
     /// Unit lower triangular factor `U` of `G = U diag(d) Uᵀ`.
@@ -57,17 +59,18 @@ pub struct Decoupling<const N: usize> {
     pub l: SMatrix<f64, N, N>,
     /// `B = L⁻¹` (block lower triangular, identity diagonal blocks).
     pub b: SMatrix<f64, N, N>,
-    /// `Ḃ`.
+    /// `Ḃ` (as of the last [`Decoupling::update_rates`]).
     pub b_dot: SMatrix<f64, N, N>,
     /// `Λ = diag(Λ_1, …, Λ_r)`.
     pub lambda: SMatrix<f64, N, N>,
     /// `J̄ = B A`.
     pub jbar: SMatrix<f64, N, N>,
-    /// `J̄̇`.
+    /// `J̄̇` (as of the last [`Decoupling::update_rates`]).
     pub jbar_dot: SMatrix<f64, N, N>,
     /// `J̄⁻¹`.
     pub jbar_inverse: SMatrix<f64, N, N>,
-    /// `μ` (full; its off-diagonal blocks are compensated by `τ_μ`).
+    /// `μ` (full; its off-diagonal blocks are compensated by `τ_μ`; as of the last
+    /// [`Decoupling::update_rates`]).
     pub mu: SMatrix<f64, N, N>,
 }
 
@@ -78,6 +81,7 @@ impl<const N: usize> Default for Decoupling<N> {
             a: z,
             a_dot: z,
             mass_matrix_inverse: z,
+            w: z,
             g: z,
             g_factor: z,
             pivots: SVector::zeros(),
@@ -260,21 +264,31 @@ fn lower_inverse<const N: usize>(l: &SMatrix<f64, N, N>, inverse: &mut SMatrix<f
     }
 }
 
+/// For each row, the rows its level spans (`start..end`).
+fn level_blocks<const N: usize>(hierarchy: &Hierarchy<N>) -> [(usize, usize); N] {
+    let mut block = [(0, 0); N];
+    for level in hierarchy.levels() {
+        block[level.offset..level.offset + level.dim()]
+            .fill((level.offset, level.offset + level.dim()));
+    }
+    block
+}
+
 impl<const N: usize> Decoupling<N> {
-    /// Computes everything from `A`, `Ȧ` (already in `self.a`, `self.a_dot`) and the
-    /// model's `M`, `C`. Returns `false` when a pivot ratio fell below `floor.min_pivot` (or
-    /// `G` was not positive definite): the task set is singular at this state, or the model
-    /// is not physical.
+    /// Computes the decoupling from `A` (already in `self.a`) and the model's `M`: `M⁻¹`,
+    /// `W`, `G` and its factors, `L`, `B`, `Λ`, `J̄` and `J̄⁻¹`; the time derivatives
+    /// follow in [`Decoupling::update_rates`]. Returns `false` when a pivot ratio fell below
+    /// `floor.min_pivot` (or `G` was not positive definite): the task set is singular at this
+    /// state, or the model is not physical.
     ///
     /// # Real-time
-    /// No allocation; fourteen dense N×N products, seven that skip the zeros of a right
-    /// operand structured by construction (`U⁻¹`, `S⁻¹`, `Λ`, `B`, `Bᵀ`), the Cholesky
-    /// factor of `M` and two triangular inverses.
+    /// No allocation; four dense N×N products, four that skip the zeros of a right operand
+    /// structured by construction (`U⁻¹`, `S⁻¹`, `Λ`), the Cholesky factor of `M` and two
+    /// triangular inverses.
     pub fn update(
         &mut self,
         hierarchy: &Hierarchy<N>,
         mass_matrix: &SMatrix<f64, N, N>,
-        coriolis: &SMatrix<f64, N, N>,
         floor: Singularity,
     ) -> bool {
         // Every product is written in place (`mul_to`): a product returned by value costs a
@@ -284,17 +298,11 @@ impl<const N: usize> Decoupling<N> {
         let level_of = hierarchy.level_of();
         // Row r's level spans the rows block[r].0..block[r].1. The structures of the right
         // operands, as the rows where column k can be non-zero: `lower` (U⁻¹, B: at and below
-        // the diagonal), `block_of` (Λ), `block_lower` (S⁻¹: unit lower blocks), `upper`
-        // (Bᵀ).
-        let mut block = [(0, 0); N];
-        for level in hierarchy.levels() {
-            block[level.offset..level.offset + level.dim()]
-                .fill((level.offset, level.offset + level.dim()));
-        }
+        // the diagonal), `block_of` (Λ), `block_lower` (S⁻¹: unit lower blocks).
+        let block = level_blocks(hierarchy);
         let lower = |k| (k, N);
         let block_of = |k: usize| block[k];
         let block_lower = |k: usize| (k, block[k].1);
-        let upper = |k| (0, k + 1);
         // M is positive definite for any physical model; a deliberately wrong one may not be.
         match mass_matrix.cholesky() {
             Some(c) => cholesky_inverse(c.l_dirty(), &mut self.mass_matrix_inverse),
@@ -304,26 +312,11 @@ impl<const N: usize> Decoupling<N> {
             }
         }
         let m_inv = &self.mass_matrix_inverse;
-        // Scratch: a transposed operand, a product, a second product.
-        let (mut t, mut x, mut y) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
-        let mut w = SMatrix::zeros();
-        self.a.mul_to(m_inv, &mut w);
+        // Scratch: a transposed operand, a product.
+        let (mut t, mut x) = (SMatrix::zeros(), SMatrix::zeros());
+        self.a.mul_to(m_inv, &mut self.w);
         self.a.transpose_to(&mut t);
-        w.mul_to(&t, &mut self.g);
-        // Ġ = (W Ȧᵀ)ᵀ + W Ȧᵀ − (W Ṁ) Wᵀ, Ṁ = C + Cᵀ.
-        coriolis.transpose_to(&mut t);
-        let m_dot = coriolis + t;
-        self.a_dot.transpose_to(&mut t);
-        w.mul_to(&t, &mut x);
-        w.mul_to(&m_dot, &mut y);
-        w.transpose_to(&mut t);
-        let mut g_dot = SMatrix::zeros();
-        y.mul_to(&t, &mut g_dot);
-        for j in 0..N {
-            for i in 0..N {
-                g_dot[(i, j)] = x[(j, i)] + x[(i, j)] - g_dot[(i, j)];
-            }
-        }
+        self.w.mul_to(&t, &mut self.g);
 
         // ḡ_i = tr(G_ii) / m_i for every row of level i.
         let mut scale = SVector::<f64, N>::zeros();
@@ -369,7 +362,44 @@ impl<const N: usize> Decoupling<N> {
             column *= 1.0 / self.pivots[j];
         }
         mul_structured(&t, &s_inv, block_lower, &mut self.lambda);
+        self.b.mul_to(&self.a, &mut self.jbar);
+        // J̄⁻¹ = (M⁻¹ J̄ᵀ) Λ.
+        self.jbar.transpose_to(&mut t);
+        m_inv.mul_to(&t, &mut x);
+        mul_structured(&x, &self.lambda, block_of, &mut self.jbar_inverse);
+        healthy
+    }
 
+    /// The time derivatives `Ḃ`, `J̄̇` and `μ`, from `Ȧ` (in `self.a_dot`), the model's `C`
+    /// and what [`Decoupling::update`] left at this state (the hierarchical law needs them;
+    /// feedback linearisation does not).
+    ///
+    /// # Real-time
+    /// No allocation; ten dense N×N products and three that skip the zeros of a right
+    /// operand structured by construction (`Λ`, `B`, `Bᵀ`).
+    pub fn update_rates(&mut self, hierarchy: &Hierarchy<N>, coriolis: &SMatrix<f64, N, N>) {
+        let level_of = hierarchy.level_of();
+        let block = level_blocks(hierarchy);
+        // The structures of the right operands, as in `update`; `upper` for Bᵀ.
+        let lower = |k| (k, N);
+        let block_of = |k: usize| block[k];
+        let upper = |k| (0, k + 1);
+        let (mut t, mut x, mut y) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
+        let w = &self.w;
+        // Ġ = (W Ȧᵀ)ᵀ + W Ȧᵀ − (W Ṁ) Wᵀ, Ṁ = C + Cᵀ.
+        coriolis.transpose_to(&mut t);
+        let m_dot = coriolis + t;
+        self.a_dot.transpose_to(&mut t);
+        w.mul_to(&t, &mut x);
+        w.mul_to(&m_dot, &mut y);
+        w.transpose_to(&mut t);
+        let mut g_dot = SMatrix::zeros();
+        y.mul_to(&t, &mut g_dot);
+        for j in 0..N {
+            for i in 0..N {
+                g_dot[(i, j)] = x[(j, i)] + x[(i, j)] - g_dot[(i, j)];
+            }
+        }
         // H = (B Ġ) Bᵀ, only its strictly block lower part kept: X = lower(H) Λ.
         self.b.mul_to(&g_dot, &mut x);
         self.b.transpose_to(&mut t);
@@ -386,15 +416,10 @@ impl<const N: usize> Decoupling<N> {
         mul_structured(&h_lower, &self.lambda, block_of, &mut x);
         x.neg_mut();
         mul_structured(&x, &self.b, lower, &mut self.b_dot);
-        self.b.mul_to(&self.a, &mut self.jbar);
         // J̄̇ = Ḃ A + B Ȧ.
         self.b_dot.mul_to(&self.a, &mut self.jbar_dot);
         self.b.mul_to(&self.a_dot, &mut x);
         self.jbar_dot += x;
-        // J̄⁻¹ = (M⁻¹ J̄ᵀ) Λ.
-        self.jbar.transpose_to(&mut t);
-        m_inv.mul_to(&t, &mut x);
-        mul_structured(&x, &self.lambda, block_of, &mut self.jbar_inverse);
         // μ = ((J̄⁻ᵀ C) J̄⁻¹) − ((Λ J̄̇) J̄⁻¹).
         let p = &self.jbar_inverse;
         p.transpose_to(&mut t);
@@ -403,7 +428,6 @@ impl<const N: usize> Decoupling<N> {
         self.lambda.mul_to(&self.jbar_dot, &mut x);
         x.mul_to(p, &mut y);
         self.mu -= y;
-        healthy
     }
 }
 

@@ -398,11 +398,13 @@ impl<const N: usize> Controller<N> {
         }
         out.dx = dec.a * dq;
         out.velocity_error = out.dx - desired.dx;
-        out.well_conditioned =
-            dec.update(&self.hierarchy, &ws.mass_matrix, &ws.coriolis, self.singularity);
+        out.well_conditioned = dec.update(&self.hierarchy, &ws.mass_matrix, self.singularity);
+        let feedback_linearisation = matches!(self.law, Law::FeedbackLinearisation { .. });
+        if !feedback_linearisation {
+            dec.update_rates(&self.hierarchy, &ws.coriolis);
+        }
 
         // Damping: constant blocks, plus the factorisation design on damping-ratio levels.
-        let feedback_linearisation = matches!(self.law, Law::FeedbackLinearisation { .. });
         out.damping = *self.hierarchy.constant_damping();
         for level in self.hierarchy.levels() {
             if let Damping::Ratio { sqrt_stiffness, ratio } = &level.damping {

@@ -105,7 +105,10 @@ impl ControlEvaluation {
         tau_ext: Option<&SVector<f64, N>>,
     ) -> Self {
         let out = *controller.step(q, dq, desired, tau_ext);
-        let d = controller.decoupling;
+        // The rates too, which feedback linearisation does not compute (for the hierarchical
+        // law this computes them again, to the same bits).
+        let mut d = controller.decoupling;
+        d.update_rates(controller.hierarchy(), &controller.sweep().coriolis);
         let gravity = controller.sweep().gravity;
         let floor = controller.singularity();
         let law = match controller.law() {
