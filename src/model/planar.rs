@@ -1,22 +1,21 @@
-//! Forward dynamics of a planar chain: the articulated-body algorithm of
-//! [`Model::forward_dynamics`] in the three coordinates that move.
+//! A chain in a plane: the articulated-body pass of [`Model::forward_dynamics`] and the
+//! sweep of [`Model::sweep`] in the three coordinates that move.
 //!
 //! A chain is planar when everything lies in the x-y plane of `base`: every revolute axis is
 //! `±z`, every prismatic axis and every joint origin's offset lie in the plane, every origin
-//! turns only about `z`, every centre of mass lies in the plane with no product of inertia
-//! coupling it out of the plane (`I_xz = I_yz = 0`), and gravity has no `z` part. Then the
-//! spatial vectors of the general pass hold zeros in the same three places throughout — the
-//! angular `x`, `y` and the linear `z` parts — and the articulated inertias are block
-//! diagonal. What is left is the plane's own spatial algebra on `(ω_z, v_x, v_y)`: 3-vectors
-//! and 3×3 inertias instead of 6-vectors and 6×6 matrices, about a quarter of the
-//! arithmetic.
+//! and named frame turns only about `z`, every centre of mass lies in the plane with no
+//! product of inertia coupling it out of the plane (`I_xz = I_yz = 0`), and gravity has no
+//! `z` part. Then the spatial vectors of the general passes hold zeros in the same three
+//! places throughout — the angular `x`, `y` and the linear `z` parts — and the articulated
+//! inertias are block diagonal. What is left is the plane's own spatial algebra on
+//! `(ω_z, v_x, v_y)`: 3-vectors and 3×3 inertias instead of 6-vectors and 6×6 matrices.
 //!
 //! Each quantity here is computed from the same non-zero terms, in the same order, as in the
-//! general pass: the zeros it leaves out add nothing to a sum (`x + 0 = x`) and the ones it
+//! general passes: the zeros it leaves out add nothing to a sum (`x + 0 = x`) and the ones it
 //! keeps multiply as they would there. So the two agree to the bit, up to the sign of an
 //! exact zero (the tests below check it on random states of the paper's planar robot), and a
-//! simulation keeps its results whichever pass it runs on: the Monte Carlo of the paper writes
-//! the same summary, in 0.67–0.69× the time (`docs/performance.md`).
+//! simulation keeps its results whichever pass it runs on: the paper's Monte Carlo writes the
+//! same summary in about half the time (`docs/performance.md`).
 
 use super::spatial::{Motion, Real, real};
 use super::{JointKind, Model, Workspace};
