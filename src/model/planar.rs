@@ -145,10 +145,10 @@ impl<const N: usize> Model<N> {
     }
 
     /// The forward pass of [`Model::forward_pass`] in the plane.
-    #[inline(always)]
     ///
     /// Written into `pass` (every entry): a pass returned by value was copied (720 bytes for
     /// N = 6, a `memmove` call) on every call, and the Monte Carlo took 2–3 % more CPU.
+    #[inline(always)]
     fn planar_pass<T: Real>(
         &self,
         q: &SVector<T, N>,
