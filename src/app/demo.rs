@@ -208,6 +208,10 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     let summary: Summary = peer.join().map_err(|_| "the simulated KRC panicked")??;
     drop(dir);
     summarise(&last, &summary, &recorded);
+    let outcome = outcome.map_err(|e| match held_up(lockstep, summary.overruns, summary.cycles) {
+        Some(hint) => format!("{e}\n{hint}").into(),
+        None => e,
+    });
     for file in recorded.iter().flat_map(|r| &r.files) {
         println!("recorded {}", file.display());
         let plotted = crate::record::plot_recording(file, &file.with_extension(""))?;
@@ -219,14 +223,38 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     outcome
 }
 
+/// What to say after a real-time demo that failed while the simulated KRC was itself held
+/// up: its cycles start on the wall clock, so a host that stalls its threads for
+/// milliseconds (a busy or virtualised machine) stalls the robot's side and the daemon's
+/// alike, and the daemon stops as it would on the robot.
+/// `overruns` of `cycles` started over half a period late.
+fn held_up(lockstep: bool, overruns: u64, cycles: u64) -> Option<String> {
+    (!lockstep && overruns > 0).then(|| {
+        format!(
+            "  the simulated KRC was itself held up: {} of its {} cycles started over half a \
+             period late, so this machine did not keep the 1 ms timing; `lwrd demo --lockstep` \
+             runs the same demo on simulated time",
+            overruns, cycles
+        )
+    })
+}
+
 /// The demo as a client of the control socket.
 fn drive(socket: &Path, trajectory: &Path, duration: f64) -> Result<()> {
     let mut client = Client::connect(socket)?;
     let minute = Duration::from_secs(60);
     let state = |s: &Value, name: &str| s["state"] == name;
+    // A session that faults ends the demo with the fault, whatever it was waiting for.
+    let faulted = |s: &Value| !s["fault"].is_null();
+    let fault = |s: &Value| s["fault"]["message"].as_str().map(|f| format!("fault: {f}"));
     ctl::wait_until(&mut client, "monitor mode", minute, true, |s| state(s, "Monitoring"))?;
     client.call("engage", None)?;
-    ctl::wait_until(&mut client, "Running", minute, true, |s| state(s, "Running"))?;
+    let engaged = ctl::wait_until(&mut client, "Running", minute, true, |s| {
+        state(s, "Running") || faulted(s)
+    })?;
+    if let Some(fault) = fault(&engaged) {
+        return Err(fault.into());
+    }
     let uploaded = client.call("upload", Some(ctl::upload_params(trajectory)?))?;
     let id = uploaded["id"].as_u64().ok_or("upload returned no id")?;
     let length = uploaded["summary"]["duration"].as_f64().unwrap_or(duration);
@@ -246,12 +274,12 @@ fn drive(socket: &Path, trajectory: &Path, duration: f64) -> Result<()> {
                     *m = m.max(l["error"].as_f64().unwrap_or(0.0));
                 }
             }
-            !s["fault"].is_null() || s["trajectory"]["time"].as_f64().is_some_and(|t| t >= until)
+            faulted(s) || s["trajectory"]["time"].as_f64().is_some_and(|t| t >= until)
         },
     )?;
     println!();
-    if let Some(fault) = done["fault"]["message"].as_str() {
-        return Err(format!("fault: {fault}").into());
+    if let Some(fault) = fault(&done) {
+        return Err(fault.into());
     }
     let names = ["tcp translation [m]", "tcp orientation [rad]", "joint 1 [rad]"];
     for (i, m) in max_error.iter().enumerate() {
@@ -308,4 +336,18 @@ fn summarise(status: &Status, peer: &Summary, recorded: &[RecordSummary]) {
         peer.backpressure_waits,
         peer.backpressure_seconds
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::held_up;
+
+    /// The hint names the count and the way out, only for a real-time run that was held up.
+    #[test]
+    fn a_failed_demo_says_when_the_machine_did_not_keep_time() {
+        let hint = held_up(false, 41, 3105).expect("a hint");
+        assert!(hint.contains("41 of its 3105 cycles") && hint.contains("--lockstep"), "{hint}");
+        assert_eq!(held_up(false, 0, 3105), None);
+        assert_eq!(held_up(true, 41, 3105), None);
+    }
 }
