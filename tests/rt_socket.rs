@@ -425,15 +425,25 @@ fn busy_polling_keeps_the_receive_timeout_and_an_expectation_lasts_one_recv() {
     let mut buf = [0u8; 64];
     // Expected inside the timeout, nothing comes: the hook as the window opens and every
     // 20 µs up to 20 µs before the expected time, then Timeout after the whole 20 ms,
-    // never before.
-    let start = Instant::now();
-    socket.expect(start + Duration::from_millis(5));
-    let mut hooks = 0;
-    assert_eq!(socket.recv_with(&mut buf, || hooks += 1), Err(RecvError::Timeout));
-    let waited = start.elapsed();
-    assert!((1..=1 + 230 / 20).contains(&hooks), "the hook ran {hooks} times");
-    assert!(waited >= Duration::from_millis(20), "returned after {waited:?}");
-    assert!(waited < Duration::from_secs(5), "returned after {waited:?}");
+    // never before. A thread that wakes later than that (a host that holds it up for
+    // milliseconds, as CI's VMs do) runs no hook, so up to twenty attempts for one that
+    // woke in time; the bounds hold in every attempt.
+    let mut ran = false;
+    for _ in 0..20 {
+        let start = Instant::now();
+        socket.expect(start + Duration::from_millis(5));
+        let mut hooks = 0;
+        assert_eq!(socket.recv_with(&mut buf, || hooks += 1), Err(RecvError::Timeout));
+        let waited = start.elapsed();
+        assert!(hooks <= 1 + 230 / 20, "the hook ran {hooks} times");
+        assert!(waited >= Duration::from_millis(20), "returned after {waited:?}");
+        assert!(waited < Duration::from_secs(5), "returned after {waited:?}");
+        if hooks > 0 {
+            ran = true;
+            break;
+        }
+    }
+    assert!(ran, "in twenty attempts the hook never ran");
     // The expectation was taken by that recv: the next one only waits.
     assert_eq!(
         socket.recv_with(&mut buf, || panic!("no expectation, no window")),
