@@ -19,10 +19,11 @@ fn text(out: &[u8]) -> String {
 
 /// On a machine busy with other work the simulated KRC can fault the bench (it is a real-time
 /// loop: check 7, commands missing, when the daemon's answers come late), which the bench
-/// reports and exits non-zero, as it should; up to three runs are made for one without a
-/// fault. Any other failure fails at once.
+/// reports and exits non-zero, as it should; up to eight runs are made for one without a
+/// fault (three were not enough beside two busy loops on a VM that held threads up for
+/// milliseconds: all three faulted). Any other failure fails at once.
 fn bench_without_a_krc_fault() -> Output {
-    for _ in 0..2 {
+    for _ in 0..7 {
         let out = lwrd(&["bench", "loop", "--baseline", "--seconds", "1", "--json"]);
         if out.status.success() || !text(&out.stderr).contains("a fault while") {
             return out;
