@@ -224,17 +224,16 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
 }
 
 /// What to say after a real-time demo that failed while the simulated KRC was itself held
-/// up: its cycles start on the wall clock, so a host that stalls its threads for
-/// milliseconds (a busy or virtualised machine) stalls the robot's side and the daemon's
-/// alike, and the daemon stops as it would on the robot.
-/// `overruns` of `cycles` started over half a period late.
+/// up (`overruns` of its `cycles` started over half a period late): its cycles start on the
+/// wall clock, so a host that stalls its threads for milliseconds (a busy or virtualised
+/// machine) stalls the robot's side and the daemon's alike, and the daemon stops as it
+/// would on the robot.
 fn held_up(lockstep: bool, overruns: u64, cycles: u64) -> Option<String> {
     (!lockstep && overruns > 0).then(|| {
         format!(
-            "  the simulated KRC was itself held up: {} of its {} cycles started over half a \
-             period late, so this machine did not keep the 1 ms timing; `lwrd demo --lockstep` \
-             runs the same demo on simulated time",
-            overruns, cycles
+            "  the simulated KRC was itself held up: {overruns} of its {cycles} cycles started \
+             over half a period late, so this machine did not keep the 1 ms timing; \
+             `lwrd demo --lockstep` runs the same demo on simulated time"
         )
     })
 }
