@@ -2,7 +2,7 @@
 """Plots a recording of lwrd: each level's task error and the torque sent to each joint,
 over robot time.
 
-    python3 python/examples/plot_recording.py recordings/lwrd-0000.mcap --out run.png
+    python3 python/examples/plot_recording.py config/recordings/lwrd-0000.mcap --out run.png
 
 Needs the ``plot`` extra (the recording reader's ``mcap`` and NumPy, and matplotlib):
 ``pip install './python[plot]'``. Without ``--out`` the figure opens in a window.
