@@ -1,11 +1,18 @@
-//! The in-process simulated robot: a rigid-body plant integrated by RK4 and a sensor that
-//! reports its joint positions as the KRC does.
+//! The in-process simulated robot: a plant integrated by RK4 — elastic joints behind the
+//! KRC's joint-torque loop, the flexible LWR the simulated KRC runs by default, or rigid
+//! joints — and a sensor that reports its joint positions as the KRC does.
 //!
 //! - [`Plant`]: the truth. It owns its own [`Model`](crate::model::Model) (the controller
-//!   may hold a different one), integrates
-//!   `M(q) q̈ + C(q, q̇) q̇ + g(q) + τ_friction(q̇) = τ + τ_ext(t, q)` over one control period
-//!   with the commanded `τ` held (zero-order hold, as the KRC applies it) and RK4 sub-steps,
-//!   and evaluates friction and the scheduled external loads at every RK4 stage.
+//!   may hold a different one), integrates it over one control period with the commanded
+//!   torque held (zero-order hold, as the KRC applies it) in RK4 sub-steps, and evaluates
+//!   friction and the scheduled external loads at every RK4 stage. With rigid joints (as
+//!   [`Plant::new`] builds it) that is
+//!   `M(q) q̈ + C(q, q̇) q̇ + g(q) + τ_friction(q̇) = τ + τ_ext(t, q)`. With elastic joints
+//!   ([`Plant::set_elastic`]) each joint is a motor, a harmonic drive and a torque sensor in
+//!   series: the commanded torque drives the motors, friction acts on them, and the links
+//!   are driven by the joint torque `τ_J`.
+//! - [`elastic`]: the elastic joints ([`ElasticJoints`], Spong's reduced model) and the
+//!   KRC's joint-torque loop around them ([`TorqueLoop`], [`TorqueController`]).
 //! - [`Friction`]: viscous plus smoothed Coulomb friction per joint.
 //! - [`Load`], [`ScheduledLoad`]: wrenches at frames and torques at joints, active on a time
 //!   window; they make `τ_ext`.
@@ -20,7 +27,8 @@
 //! - [`flexible_margin`] ([`linear`]): the closed loop of the law on elastic joints behind
 //!   the torque loop, linearised at rest, and its gain margin.
 //! - [`peer`]: `lwrd sim-peer`, the emulator behind a UDP socket with a real-time or a
-//!   lockstep clock, configured by `config/sim.toml`.
+//!   lockstep clock, configured by `config/sim.toml`: elastic joints by default
+//!   (`plant.joints = "elastic"`), rigid ones with `plant.joints = "rigid"`.
 //!
 //! The velocity estimate the daemon computes from these measurements is
 //! [`crate::control::VelocityEstimator`].
@@ -31,10 +39,11 @@
 //! # The armature and the 1 kHz loop
 //!
 //! The LWR model files (`config/model-lwr.toml`) add a reflected rotor inertia of
-//! 0.01 kg·m² per joint (an assumption: no public figure exists; see the README's model section), so a plant built from them
-//! carries it. That is the plant to simulate the Table III hierarchy on: with it the loop at
+//! 0.01 kg·m² per joint (an assumption: no public figure exists; `docs/control-law.md`
+//! §10), so a rigid plant built from them carries it. That is the rigid plant to simulate
+//! the Table III hierarchy on (the paper's simulations do): with it the loop at
 //! 1 kHz (torques held over 1 ms, `f32` positions, backward-difference velocity) converges.
-//! A plant built from the bare URDF (armature 0) has wrist inertias of ≈1e-4 kg·m², the
+//! A rigid plant built from the bare URDF (armature 0) has wrist inertias of ≈1e-4 kg·m², the
 //! orientation level's natural frequency is then ≈1500 rad/s, and the same 1 kHz loop
 //! diverges within a few tens of milliseconds; `tests/sim_plant.rs` measures both.
 //!
