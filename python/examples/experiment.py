@@ -5,8 +5,8 @@ end, stop recording, disengage.
     python3 python/examples/experiment.py --socket /run/lwrd/lwrd.sock \\
         --trajectory config/trajectory-joints.csv --record /var/lib/lwrd/run-1
 
-Against the simulated robot: ``lwrd run --config config/lwrd.toml`` and ``lwrd sim-peer``
-in two terminals first (the README's quick start). Needs only the ``lwrd`` package
+Against the simulated robot: ``lwrd run --sim`` in another terminal first (from the
+repository root: ``cargo run --release -- run --sim``). Needs only the ``lwrd`` package
 (``pip install ./python``, or run from a checkout: the script finds ``python/`` itself).
 """
 
