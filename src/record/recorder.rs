@@ -72,7 +72,7 @@
 //! has no summary or footer, so indexed readers refuse it; it reads sequentially up to its
 //! last complete chunk: `mcap::MessageStream::new_with_options(bytes,
 //! Options::IgnoreEndMagic.into())` yields those messages and then ends, or yields an error
-//! for a torn last record (`tests/record_mcap.rs` checks both, on a `kill -9`ed recorder
+//! for a torn last record (`tests/it/record_mcap.rs` checks both, on a `kill -9`ed recorder
 //! and on a file cut every 4 KiB). `lwrd plot` reads such a file as far as it goes;
 //! `mcap recover` rewrites it as a finished file.
 //!

@@ -45,7 +45,7 @@
 //! 1 kHz (torques held over 1 ms, `f32` positions, backward-difference velocity) converges.
 //! A rigid plant built from the bare URDF (armature 0) has wrist inertias of ≈1e-4 kg·m², the
 //! orientation level's natural frequency is then ≈1500 rad/s, and the same 1 kHz loop
-//! diverges within a few tens of milliseconds; `tests/sim_plant.rs` measures both.
+//! diverges within a few tens of milliseconds; `tests/it/sim_plant.rs` measures both.
 //!
 //! # Real-time
 //!

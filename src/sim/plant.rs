@@ -8,12 +8,12 @@ use nalgebra::{SVector, Vector3};
 
 /// Default RK4 sub-steps per control period: 4, i.e. 0.25 ms at 1 kHz (the planar robot's
 /// 12 Hz mode makes plain 1 kHz RK4 drift by up to 8e-5 in energy; four sub-steps bring it
-/// below 1e-6, see `tests/model_reference.rs`).
+/// below 1e-6, see `tests/it/model_reference.rs`).
 pub const DEFAULT_SUBSTEPS: usize = 4;
 
 /// `h ω` of an elastic plant's RK4 sub-step in its fastest joint mode: 0.5 (RK4's error
 /// per step in that mode ≈ (hω)⁵/120 < 3e-4, and it only takes energy there: measured in
-/// `tests/sim_elastic.rs`).
+/// `tests/it/sim_elastic.rs`).
 pub const ELASTIC_STEP: f64 = 0.5;
 
 /// Where in a sub-step the first and last RK4 stages see the load schedule, as a fraction

@@ -22,7 +22,7 @@
 //! # The KRL handshake
 //!
 //! There is no start command in FRI: the KRL program calls `friStart`. The virtual KRL
-//! program is the shipped one, `config/krl/lwrd.src` (`tests/deploy_krl.rs` ties the two),
+//! program is the shipped one, `config/krl/lwrd.src` (`tests/it/deploy_krl.rs` ties the two),
 //! with the Stanford FRI-Library's numbers; the indices are configurable
 //! ([`HandshakeConfig`], 0-based; KRL index = index + 1):
 //!

@@ -1,0 +1,76 @@
+//! The daemon against the simulated KRC over loopback UDP, in lockstep (deterministic, as
+//! fast as the two answer each other): the handshake through to Running, a hold that does
+//! not drift, experiment #1 tracked, the stop back to monitor mode, and the shutdown.
+
+use crate::common::udp::{SimKrc, daemon, start_exp1};
+use lwrd::daemon::{Request, State};
+use std::time::Duration;
+
+#[test]
+fn handshake_hold_track_and_stop_over_udp() {
+    let mut d = daemon(|_| {});
+    let krc = SimKrc::spawn(d.local_addr(), "");
+    let long = Duration::from_secs(30);
+    let mut records = Vec::new();
+    d.wait_for("monitoring", long, |r| records.push(r), |s| s.state == State::Monitoring).unwrap();
+    d.request(Request::Start).unwrap();
+    let engaged =
+        d.wait_for("running", long, |r| records.push(r), |s| s.state == State::Running).unwrap();
+    let q_start = engaged.q;
+    // Hold for 2 s of robot time: no drift.
+    let t0 = engaged.time;
+    let mut t_robot = 0.0;
+    let held = d
+        .wait_for(
+            "a 2 s hold",
+            long,
+            |r| {
+                t_robot = r.time;
+                records.push(r)
+            },
+            |s| s.counters.cycles > engaged.counters.cycles + 2000,
+        )
+        .unwrap();
+    let drift = held.q.iter().zip(&q_start).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(drift < 1e-3, "the hold drifted by {drift} rad");
+    assert!(held.fault.is_none(), "{:?}", held.fault);
+    let _ = (t0, t_robot);
+    // Experiment #1's motion (the first 5 s of it).
+    start_exp1(&mut d);
+    let mut max_error = [0.0f64; 3];
+    let tracked = d
+        .wait_for(
+            "5 s of tracking",
+            long,
+            |r| records.push(r),
+            |s| {
+                for i in 0..3 {
+                    max_error[i] = max_error[i].max(s.level_error[i]);
+                }
+                s.trajectory_time.is_some_and(|t| t > 5.0)
+            },
+        )
+        .unwrap();
+    assert!(tracked.fault.is_none(), "{:?}", tracked.fault);
+    assert!(
+        max_error[0] < 2e-3 && max_error[1] < 1e-2 && max_error[2] < 1e-2,
+        "tracking errors {max_error:?}"
+    );
+    // Stop: back to monitor mode; then shut down.
+    d.request(Request::Stop).unwrap();
+    d.wait_for("monitoring again", long, |r| records.push(r), |s| s.state == State::Monitoring)
+        .unwrap();
+    let (_, last) = d.shutdown().unwrap();
+    let summary = krc.stop();
+    assert!(last.counters.cycles > 7000, "cycles {}", last.counters.cycles);
+    assert_eq!(last.decode_errors, 0);
+    assert!(summary.cycles >= last.counters.cycles);
+    assert!(!records.is_empty());
+    eprintln!(
+        "cycles {}, max errors {:?}, latency p50 {:?} p99 {:?}",
+        last.counters.cycles,
+        max_error,
+        last.timing.latency.percentile(50.0),
+        last.timing.latency.percentile(99.0)
+    );
+}

@@ -1,0 +1,371 @@
+//! The FRI session against a scripted KRC (no dynamics, no UDP): the FRI rules it must keep
+//! (flags fixed, positions mirrored, no torque outside CMD), the start and stop handshake
+//! through the KRL user data, the blend-in, and the fault path.
+
+use crate::common::repo_path;
+use fri_protocol::{CommandFlags, FriState, MsrDatagram, Quality};
+use lwrd::control::{Controller, Hierarchy, HierarchyConfig, Law, VelocityEstimator};
+use lwrd::daemon::{Fault, Request, Session, SessionConfig, State, krl};
+use lwrd::model::{Model, ModelConfig};
+
+fn session() -> Session {
+    session_with(|_| {})
+}
+
+fn session_with(change: impl FnOnce(&mut SessionConfig)) -> Session {
+    let config = HierarchyConfig::load(&repo_path("config/hierarchy-lwr.toml")).unwrap();
+    let model: Model<7> =
+        ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
+    let hierarchy = Hierarchy::new(&config, &model).unwrap();
+    let mut defaults = SessionConfig::defaults(&model);
+    change(&mut defaults);
+    Session::new(
+        defaults,
+        Controller::new(model, hierarchy, Law::default()),
+        VelocityEstimator::new(None).unwrap(),
+    )
+}
+
+const Q0: [f32; 7] = [-0.7, -0.554, 0.22, 1.45, -0.24, -1.1, 0.4];
+
+/// A KRC that reports a standing robot: MON or CMD, quality, drives.
+struct Krc {
+    seq: u16,
+    state: FriState,
+    quality: Quality,
+    power: u16,
+    q: [f32; 7],
+}
+
+impl Krc {
+    fn new() -> Self {
+        Self { seq: 100, state: FriState::Monitor, quality: Quality::Perfect, power: 0x7F, q: Q0 }
+    }
+
+    fn msr(&mut self) -> MsrDatagram {
+        self.seq = self.seq.wrapping_add(1);
+        let mut m = MsrDatagram::standing(self.q, self.seq);
+        m.interface.state = self.state;
+        m.interface.quality = self.quality;
+        m.robot.power = self.power;
+        m.data.cmd_jnt_pos_fri_offset = [0.001; 7];
+        m.data.gravity = [0.0, 29.4, 1.7, -11.8, 0.34, 0.01, 0.001];
+        m
+    }
+}
+
+#[test]
+fn monitor_mode_mirrors_and_sends_no_torque() {
+    let (mut s, mut krc) = (session(), Krc::new());
+    assert_eq!(s.state(), State::Waiting);
+    for _ in 0..50 {
+        let msr = krc.msr();
+        let cmd = s.on_measurement(&msr, None).expect("every new measurement is answered");
+        assert_eq!(cmd.header.refl_seq_count, msr.header.send_seq_count, "reflects the counter");
+        assert_eq!(cmd.command.flags, CommandFlags::JOINT_IMPEDANCE, "flags fixed");
+        assert_eq!(cmd.command.jnt_pos, msr.data.mirror_jnt_pos(), "mirrored");
+        assert_eq!(cmd.command.add_jnt_trq, [0.0; 7]);
+        assert_eq!(cmd.command.jnt_stiffness, [0.0; 7]);
+        assert_eq!(cmd.krl.int_data[14], krl::STRATEGY_JOINT_IMPEDANCE);
+        assert_eq!(cmd.krl.int_data[15], krl::STOP, "no start requested");
+    }
+    assert_eq!(s.state(), State::Monitoring);
+    // A duplicate is not answered.
+    krc.seq = krc.seq.wrapping_sub(1);
+    assert!(s.on_measurement(&krc.msr(), None).is_none());
+    assert_eq!(s.counters().ignored, 1);
+}
+
+#[test]
+fn start_engage_run_and_stop() {
+    let (mut s, mut krc) = (session(), Krc::new());
+    let step = |s: &mut Session, krc: &mut Krc| s.on_measurement(&krc.msr(), None).unwrap();
+    step(&mut s, &mut krc);
+    s.request(Request::Start);
+    let cmd = step(&mut s, &mut krc);
+    assert_eq!(s.state(), State::Starting);
+    assert_eq!(cmd.krl.int_data[15], krl::START, "friStart requested through the KRL data");
+    assert_eq!(cmd.command.add_jnt_trq, [0.0; 7], "no torque before CMD");
+    // The KRL program switches to CMD: engage, blend in from zero.
+    krc.state = FriState::Command;
+    let first = step(&mut s, &mut krc);
+    assert_eq!(s.state(), State::Engaging);
+    assert_eq!(first.command.jnt_pos, krc.q, "in CMD jntPos follows msrJntPos");
+    let gravity_cancelled: f32 = first.command.add_jnt_trq.iter().map(|t| t.abs()).sum();
+    assert!(
+        gravity_cancelled < 1.0,
+        "the torque starts near zero: {:?}",
+        first.command.add_jnt_trq
+    );
+    let mut last = first;
+    for _ in 0..600 {
+        last = step(&mut s, &mut krc);
+    }
+    assert_eq!(s.state(), State::Running, "blended in after 0.5 s");
+    // Holding still at the latched pose: τ ≈ g(q) of our model; minus the KRC's gravity.
+    let g_model = s.controller().sweep().gravity;
+    let g_krc = krc.msr().data.gravity;
+    krc.seq = krc.seq.wrapping_sub(1);
+    for k in 0..7 {
+        let expected = g_model[k] as f32 - g_krc[k];
+        assert!(
+            (last.command.add_jnt_trq[k] - expected).abs() < 0.05,
+            "joint {k}: {} vs {expected}",
+            last.command.add_jnt_trq[k]
+        );
+    }
+    // Stop: blend out, then friStop, then MON.
+    s.request(Request::Stop);
+    step(&mut s, &mut krc);
+    assert_eq!(s.state(), State::Stopping, "{:?}", s.fault());
+    let mut requested_stop = false;
+    for _ in 0..600 {
+        let cmd = step(&mut s, &mut krc);
+        requested_stop |= cmd.krl.int_data[15] == krl::STOP;
+        if requested_stop {
+            krc.state = FriState::Monitor;
+        }
+    }
+    assert!(requested_stop);
+    assert_eq!(s.state(), State::Monitoring);
+    assert_eq!(s.fault(), None);
+}
+
+#[test]
+fn faults_brake_then_refuse_motion_until_recovered() {
+    let (mut s, mut krc) = (session(), Krc::new());
+    s.on_measurement(&krc.msr(), None);
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    for _ in 0..700 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert_eq!(s.state(), State::Running);
+    // A NaN in the measurement.
+    let mut bad = krc.msr();
+    bad.data.msr_jnt_pos[3] = f32::NAN;
+    let cmd = s.on_measurement(&bad, None).unwrap();
+    assert!(cmd.check_finite().is_ok(), "never a non-finite value on the wire");
+    assert_eq!(s.state(), State::Braking);
+    assert_eq!(s.fault(), Some(Fault::NonFiniteInput { field: "data.msr_jnt_pos", index: 3 }));
+    // Braking: joint damping only, then friStop; the KRC goes to MON: Faulted.
+    let mut asked_stop = false;
+    for _ in 0..700 {
+        let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+        if cmd.krl.int_data[15] == krl::STOP {
+            asked_stop = true;
+            krc.state = FriState::Monitor;
+        }
+    }
+    assert!(asked_stop);
+    assert_eq!(s.state(), State::Faulted);
+    // Start is refused while faulted; recover goes back to Monitoring.
+    s.request(Request::Start);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.state(), State::Faulted);
+    s.request(Request::Recover);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.state(), State::Monitoring);
+    assert_eq!(s.fault(), None);
+}
+
+#[test]
+fn krc_leaving_command_mode_and_missing_packets_fault() {
+    let (mut s, mut krc) = (session(), Krc::new());
+    s.on_measurement(&krc.msr(), None);
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    for _ in 0..10 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    krc.power = 0;
+    s.on_measurement(&krc.msr(), None);
+    assert!(matches!(s.fault(), Some(Fault::KrcLeftCommand { power: 0, .. })), "{:?}", s.fault());
+    // A fresh session: a gap of 5 sequence numbers while commanding.
+    let (mut s, mut krc) = (session(), Krc::new());
+    s.on_measurement(&krc.msr(), None);
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    s.on_measurement(&krc.msr(), None);
+    s.on_measurement(&krc.msr(), None);
+    krc.seq = krc.seq.wrapping_add(5);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.fault(), Some(Fault::MissedPackets { missed: 5, allowed: 3 }));
+    assert_eq!(s.counters().missed, 5);
+}
+
+/// Engages a session against the scripted KRC and runs it until Running.
+fn running(mut s: Session) -> (Session, Krc) {
+    let mut krc = Krc::new();
+    s.on_measurement(&krc.msr(), None);
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    for _ in 0..700 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert_eq!(s.state(), State::Running, "{:?}", s.fault());
+    (s, krc)
+}
+
+#[test]
+fn each_guard_faults_with_its_numbers() {
+    // Task-error bound on level 1: the robot is pushed slowly (0.5 rad/s on joint 1) away
+    // from the latched pose until the TCP is more than 1 cm off.
+    let (mut s, mut krc) = running(session_with(|c| c.task_error_bound[0] = 0.01));
+    for _ in 0..200 {
+        krc.q[0] += 0.0005;
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert!(
+        matches!(s.fault(), Some(Fault::TaskError { level: 1, bound: 0.01, .. })),
+        "{:?}",
+        s.fault()
+    );
+    // Position margin: joint 4 at 0.03 rad from its limit of 120°.
+    let (mut s, mut krc) = running(session());
+    krc.q[3] = (120f32.to_radians()) - 0.03;
+    s.on_measurement(&krc.msr(), None);
+    assert!(matches!(s.fault(), Some(Fault::PositionLimit { joint: 3, .. })), "{:?}", s.fault());
+    // Velocity guard: a jump of 0.01 rad in one millisecond is 10 rad/s.
+    let (mut s, mut krc) = running(session());
+    krc.q[5] += 0.01;
+    s.on_measurement(&krc.msr(), None);
+    assert!(matches!(s.fault(), Some(Fault::VelocityLimit { joint: 5, .. })), "{:?}", s.fault());
+    // Quality below OK while commanding.
+    let (mut s, mut krc) = running(session());
+    krc.quality = Quality::Bad;
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.fault(), Some(Fault::Quality { quality: Quality::Bad, minimum: Quality::Ok }));
+}
+
+#[test]
+fn torques_are_saturated_and_rate_limited_and_counted() {
+    let (mut s, mut krc) = running(session_with(|c| {
+        c.torque_limit = nalgebra::SVector::from_element(0.5);
+        c.torque_rate_limit = 100.0;
+    }));
+    // A growing error (0.5 rad/s on joint 2): the law soon asks for more than 0.5 N·m.
+    let mut last = s.on_measurement(&krc.msr(), None).unwrap().command.add_jnt_trq;
+    for _ in 0..100 {
+        krc.q[1] += 0.0005;
+        let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+        for k in 0..7 {
+            assert!(cmd.command.add_jnt_trq[k].abs() <= 0.5 + 1e-6, "saturated");
+            assert!(
+                (cmd.command.add_jnt_trq[k] - last[k]).abs() <= 0.1 + 1e-5,
+                "at most 100 N·m/s × 1 ms per cycle"
+            );
+        }
+        last = cmd.command.add_jnt_trq;
+    }
+    assert!(
+        s.counters().torque_saturated > 0 && s.counters().rate_limited > 0,
+        "{:?}",
+        s.counters()
+    );
+}
+
+#[test]
+fn the_answer_to_a_non_finite_measurement_carries_the_krl_request() {
+    // Running: the fault brakes in CMD, so the answer still asks for friStart (10).
+    let (mut s, mut krc) = running(session());
+    let mut bad = krc.msr();
+    bad.data.gravity[1] = f32::NAN;
+    let cmd = s.on_measurement(&bad, None).unwrap();
+    assert_eq!(s.state(), State::Braking);
+    assert_eq!(cmd.krl.int_data[15], krl::START, "friStart kept while braking in CMD");
+    assert_eq!(cmd.krl.int_data[14], krl::STRATEGY_JOINT_IMPEDANCE);
+    // Monitoring: nothing to brake; the answer asks for friStop (20).
+    let (mut s, mut krc) = (session(), Krc::new());
+    for _ in 0..5 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    let mut bad = krc.msr();
+    bad.data.msr_jnt_pos[0] = f32::INFINITY;
+    let cmd = s.on_measurement(&bad, None).unwrap();
+    assert_eq!(cmd.krl.int_data[15], krl::STOP);
+    assert_eq!(s.state(), State::Faulted, "outside CMD the KRC holds the robot itself");
+}
+
+#[test]
+fn a_non_finite_first_measurement_begins_no_session() {
+    let (mut s, mut krc) = (session(), Krc::new());
+    let mut bad = krc.msr();
+    bad.data.msr_jnt_pos[0] = f32::NAN;
+    assert!(s.on_measurement(&bad, None).is_none(), "not answered");
+    assert_eq!(s.state(), State::Waiting);
+    assert_eq!(s.fault(), None);
+    assert_eq!(s.counters().rejected, 1);
+    s.on_measurement(&krc.msr(), None).unwrap();
+    assert_eq!(s.state(), State::Monitoring);
+}
+
+#[test]
+fn the_trajectory_time_stops_at_the_end_of_the_plan() {
+    use lwrd::trajectory::{Plan, TrajectoryLimits, Upload};
+    let (mut s, mut krc) = running(session());
+    let text = std::fs::read_to_string(repo_path("config/trajectory-exp1.json")).unwrap();
+    let limits = TrajectoryLimits::default();
+    let upload = Upload::from_json(&text, &limits).unwrap();
+    let hierarchy = s.controller().hierarchy().clone();
+    let (plan, _) = Plan::build(&upload, &hierarchy, s.controller().model(), &limits).unwrap();
+    let plan = plan.begin(s.desired()).unwrap();
+    s.start_trajectory();
+    // 13 s of cycles on a 12 s plan.
+    for _ in 0..13_000 {
+        s.on_measurement(&krc.msr(), Some(&plan));
+    }
+    assert_eq!(s.trajectory_time(), Some(plan.duration()), "the time ran past the end");
+    assert!(s.desired().dx.norm() < 1e-9, "at rest at the end: {}", s.desired().dx);
+}
+
+#[test]
+fn rehearsing_the_law_between_measurements_changes_no_answer() {
+    // The loop rehearses the law as it wakes to busy-poll, and again while it polls: the
+    // same measurements must get
+    // the same answers, to the bit, with and without it, through engage, a moving arm, a
+    // hold between cycles (new desired values), the stop and monitor mode.
+    let mut plain = session();
+    let mut rehearsed = session();
+    let (mut a, mut b) = (Krc::new(), Krc::new());
+    let mut rehearsals_with_law = 0;
+    for cycle in 0..2000 {
+        let q: [f32; 7] =
+            std::array::from_fn(|k| Q0[k] + 0.05 * ((cycle as f32) * 0.004 + k as f32).sin());
+        (a.q, b.q) = (q, q);
+        match cycle {
+            1 => {
+                plain.request(Request::Start);
+                rehearsed.request(Request::Start);
+            }
+            2 => (a.state, b.state) = (FriState::Command, FriState::Command),
+            900 => {
+                plain.hold();
+                rehearsed.hold();
+            }
+            1200 => {
+                plain.request(Request::Stop);
+                rehearsed.request(Request::Stop);
+            }
+            _ => {}
+        }
+        let expected = plain.on_measurement(&a.msr(), None).unwrap();
+        // The loop's window rehearses once or more (every 20 µs of it).
+        for _ in 0..=cycle % 3 {
+            rehearsals_with_law += usize::from(rehearsed.law_ran());
+            rehearsed.rehearse();
+        }
+        let got = rehearsed.on_measurement(&b.msr(), None).unwrap();
+        let (mut x, mut y) = ([0u8; fri_protocol::CMD_SIZE], [0u8; fri_protocol::CMD_SIZE]);
+        expected.encode(&mut x);
+        got.encode(&mut y);
+        assert!(x == y, "cycle {cycle}: the answers differ");
+        let (p, r) = (&plain.controller().output, &rehearsed.controller().output);
+        assert_eq!(format!("{p:?}"), format!("{r:?}"), "cycle {cycle}: the controllers differ");
+        if got.krl.int_data[15] == krl::STOP && cycle > 1200 {
+            (a.state, b.state) = (FriState::Monitor, FriState::Monitor);
+        }
+    }
+    assert!(rehearsals_with_law > 2000, "the law was rehearsed {rehearsals_with_law} times");
+    assert_eq!(rehearsed.state(), State::Monitoring, "{:?}", rehearsed.fault());
+}
