@@ -6,12 +6,11 @@
 //! inside `assert_no_alloc(…)`; the models and hierarchies are built (which allocates)
 //! outside it. This binary holds a single test.
 
-use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 use crate::common::controller;
+use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 use lwrd::control::{Controller, Law};
 use nalgebra::SVector;
 use std::hint::black_box;
-
 
 /// 10 000 steps along a moving state and target; returns the violations counted.
 fn run<const N: usize>(c: &mut Controller<N>, q0: SVector<f64, N>) -> u32 {

@@ -8,11 +8,11 @@
 //! loop's thread only (a thread-local mark set before the loop starts), once a flag is
 //! raised after warm-up; the simulated KRC and the test's own thread allocate as they like.
 
+use crate::common::alloc::{ALLOCATIONS, COUNTING, mark_loop_thread};
 use crate::common::repo_path;
 use crate::common::udp::{LONG, SimKrc, daemon_config};
 use lwrd::daemon::{CycleRecord, LoopCommand, ScheduledPlan, Status};
 use lwrd::rt::{FriSocket, HostEnd};
-use crate::common::alloc::{ALLOCATIONS, COUNTING, mark_loop_thread};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 

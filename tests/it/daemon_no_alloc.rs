@@ -5,13 +5,12 @@
 //! it adds only the socket calls and wait-free rings, whose RT side `tests/it/rt_no_alloc.rs`
 //! checks.)
 
-use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 use crate::common::repo_path;
+use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 use fri_protocol::{CMD_SIZE, FriState, MsrDatagram};
 use lwrd::daemon::{Request, State};
 use lwrd::trajectory::{Plan, Upload};
 use std::hint::black_box;
-
 
 #[test]
 fn steady_cycles_do_not_allocate() {

@@ -9,12 +9,11 @@
 
 use std::hint::black_box;
 
-use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 use crate::common::{Q0, lwr, planar6};
+use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 use lwrd::model::{Model, Workspace};
 use nalgebra::SVector;
 use num_dual::Dual64;
-
 
 /// Runs `f` with the allocator armed on this thread and returns the number of
 /// (de)allocations it made.

@@ -636,7 +636,13 @@ fn readable_prefix(bytes: &[u8]) -> usize {
 fn a_killed_recorder_leaves_a_file_readable_up_to_its_last_chunk() {
     let dir = out_dir("kill");
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["record_mcap::kill_child", "--exact", "--ignored", "--nocapture", "--test-threads=1"])
+        .args([
+            "record_mcap::kill_child",
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env("LWRD_KILL_DIR", &dir)
         .stdout(std::process::Stdio::piped())
         .spawn()

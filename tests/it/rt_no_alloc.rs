@@ -18,7 +18,6 @@ use std::io::Write;
 use std::net::{Ipv4Addr, SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-
 #[derive(Debug, Clone, Copy)]
 enum Cmd {
     Hold,

@@ -6,14 +6,13 @@
 //! inside `assert_no_alloc(…)`; the plant, its load schedule and the sensor are built (which
 //! allocates) outside it. This binary holds a single test.
 
-use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 use crate::common::{Q0, repo_path};
+use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 use lwrd::control::VelocityEstimator;
 use lwrd::model::{Model, ModelConfig};
 use lwrd::sim::{Friction, Load, Plant, ScheduledLoad, Sensor, SensorConfig};
 use nalgebra::{SVector, Vector3};
 use std::hint::black_box;
-
 
 #[test]
 fn simulation_steps_do_not_allocate() {

@@ -6,14 +6,13 @@
 //! thread inside `assert_no_alloc(…)`; the plans are built (which allocates) before counting
 //! starts. This binary holds a single test.
 
-use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 use crate::common::{Q0, repo_path};
+use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 use lwrd::control::{Controller, Hierarchy, HierarchyConfig, Law};
 use lwrd::model::{Model, ModelConfig};
 use lwrd::trajectory::{Plan, TrajectoryLimits, Upload};
 use nalgebra::SVector;
 use std::hint::black_box;
-
 
 const CALLS: usize = 10_000;
 
