@@ -3,12 +3,13 @@
 The daemon runs from a copy of ``config/lwrd.toml`` with absolute paths, its control socket
 and its recordings in a fresh temporary directory, no real-time scheduling, FRI on a free
 loopback UDP port; the simulated KRC (``config/sim.toml``) talks to it in lockstep. The
-binary is ``$LWRD_BIN`` (``tests/python_client.rs`` sets it to the one under test), else
+binary is ``$LWRD_BIN`` (``tests/it/python_client.rs`` sets it to the one under test), else
 ``target/release/lwrd`` of this checkout.
 
 In lockstep the robot's clock runs as fast as the two processes answer each other, so the
-daemon's receive timeout and the peer's wait for an answer are raised to 1 s: a process
-that waits for a CPU on a loaded machine is not a robot that fell silent.
+daemon is told its peer is a lockstep one (``fri.peer = "lockstep"``: silence judged over
+1 s) and the peer's wait for an answer is raised to 1 s: a process that waits for a CPU on
+a loaded machine is not a robot that fell silent.
 """
 
 from __future__ import annotations
@@ -109,7 +110,7 @@ def daemon_config(directory: Path, port: int, edits: dict[str, str]) -> Path:
         text = _replace(text, old, new)
     text += (
         "\n[rt]\nrequire_rt = false\nlock_memory = false\n\n"
-        f'[fri]\nbind = "127.0.0.1:{port}"\nreceive_timeout_ms = 1000\n'
+        f'[fri]\nbind = "127.0.0.1:{port}"\npeer = "lockstep"\n'
     )
     path = directory / "lwrd.toml"
     path.write_text(text)

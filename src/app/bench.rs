@@ -5,7 +5,7 @@
 
 use super::Result;
 use super::config::{Config, ConfigArgs};
-use super::demo::spawn_peer;
+use super::simulated::spawn_peer;
 use crate::daemon::{CycleRecord, Daemon, DaemonError, N, Request, Session, State, Status};
 use crate::sim::peer::{Clock, Overrides, Peer, PeerError, SimConfig, Summary};
 use fri_protocol::{CMD_SIZE, FriState, MSR_SIZE, MsrDatagram};

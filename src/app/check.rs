@@ -9,6 +9,7 @@
 //! | `rt-privileges` | SCHED_FIFO at `rt.priority` (and `rt.cpu`) set on a short-lived thread and read back | refused, `require_rt = false` | refused, `require_rt = true` |
 //! | `memlock` | `mlockall` works (unlimited `RLIMIT_MEMLOCK` or `CAP_IPC_LOCK`) | refused with `require_rt = false`, or `rt.lock_memory = false` | refused, `require_rt = true` |
 //! | `kernel` | PREEMPT_RT (`/sys/kernel/realtime` or `uname -v`) | not, `require_rt = false` | not, `require_rt = true` |
+//! | `timer` | none of 500 timer wake-ups of 1 ms at `rt.priority` ([`crate::rt::probe`]) was over half a period late, on a machine that is not virtual | none was, on a virtual machine; some were, `require_rt = false` (`lwrd demo` and `lwrd run --sim` then run the simulated KRC at real-time pace on simulated time) | some were, `require_rt = true` |
 //! | `clocksource` | `tsc` | anything else, or unknown | |
 //! | `cpu-governor` | `performance` on the CPUs the RT thread may use | another governor, or no cpufreq | |
 //! | `isolated-cpus` | `rt.cpu` is in `/sys/devices/system/cpu/isolated` | not isolated, or `rt.cpu` unset | `rt.cpu` offline, or not isolated (or unset) with a busy-poll window wider than [`SHARED_CPU_BUSY_POLL_US`](crate::rt::SHARED_CPU_BUSY_POLL_US) (the thread would spin most of every period on a shared CPU), `require_rt = true` |
@@ -200,6 +201,7 @@ pub fn check(
         check_rt_privileges(&rt),
         check_memlock(&rt),
         check_kernel(require_rt),
+        check_timer(&rt),
         check_clocksource(),
         check_governor(&rt),
         check_isolation(&rt, fri.busy_poll_us),
@@ -432,6 +434,40 @@ fn check_kernel(require_rt: bool) -> Item {
                 "{release} is not PREEMPT_RT (/sys/kernel/realtime {}, uname -v \"{version}\"): \
                  worst-case latencies of milliseconds",
                 sysfs.as_deref().unwrap_or("absent")
+            ),
+            details,
+        )
+    }
+}
+
+fn check_timer(rt: &RtConfig) -> Item {
+    let probe = rt::probe::probe_timer(
+        rt.priority,
+        std::time::Duration::from_millis(1),
+        rt::probe::DEFAULT_WAKEUPS,
+    );
+    let details = serde_json::to_value(&probe).unwrap_or_default();
+    if probe.keeps_time() {
+        item("timer", Verdict::Pass, probe.to_string(), details)
+    } else if probe.late == 0 {
+        item(
+            "timer",
+            Verdict::Warn,
+            format!(
+                "{probe}: the hypervisor can stop a vCPU for milliseconds at any time, too \
+                 rarely for half a second to show; `lwrd demo` and `lwrd run --sim` run on \
+                 simulated time here"
+            ),
+            details,
+        )
+    } else {
+        item(
+            "timer",
+            degraded(rt.require_rt),
+            format!(
+                "{probe}: this host stalls threads for more than half a period (a busy or \
+                 virtualised machine, or a kernel without PREEMPT_RT under load); `lwrd demo` \
+                 and `lwrd run --sim` run on simulated time here"
             ),
             details,
         )

@@ -1,25 +1,23 @@
-//! `lwrd demo`: the simulated KRC ([`crate::sim::peer`], real time or lockstep) and the
-//! daemon with its control socket in one process over loopback UDP; then, as a client of
-//! that socket, like any user: engage, upload `config/trajectory-exp1.json` (the paper's
-//! experiment #1), start it, a live one-line status, disengage; a summary (errors per
-//! level, timing, faults, the records written and lost). In lockstep the simulated KRC
-//! waits for the recorder ([`Backpressure`]), so nothing is lost; on the real-time clock
-//! what the queues cannot hold is dropped and counted. The control socket lives in a
+//! `lwrd demo`: the simulated robot of [`super::simulated`] (the daemon with its control
+//! socket and the simulated KRC in one process over loopback UDP, on the clock the host can
+//! keep: its first line says which and why); then, as a client of that socket, like any
+//! user: engage, upload `config/trajectory-exp1.json` (the paper's experiment #1), start
+//! it, a live one-line status, disengage; a summary (errors per level, timing, faults, the
+//! records written and lost). The control socket lives in a
 //! private directory `lwrd-demo-<pid>` in the temporary directory, removed at the end; a
 //! demo that was killed leaves its directory behind, and the next demo removes those of
 //! processes that are gone.
 
 use super::Result;
 use super::config::ConfigArgs;
-use crate::daemon::{Daemon, Status};
-use crate::ipc::{Client, Recording, Service, ctl};
-use crate::record::{RecordSummary, RecordingInfo};
-use crate::sim::peer::{Backpressure, Clock, Overrides, Peer, SimConfig, Summary};
+use super::simulated::{ClockArgs, ClockChoice, Setup, Simulated};
+use crate::daemon::Status;
+use crate::ipc::{Client, ctl};
+use crate::record::RecordSummary;
+use crate::sim::peer::{Clock, Summary};
 use serde_json::{Value, json};
 use std::os::unix::fs::DirBuilderExt;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 /// `lwrd demo`'s arguments.
@@ -33,10 +31,9 @@ pub struct DemoArgs {
     /// The simulated KRC's configuration.
     #[arg(long, default_value = "config/sim.toml")]
     pub sim: PathBuf,
-    /// Run the simulated KRC in lockstep (deterministic, faster than real time) instead
-    /// of on its real-time clock.
-    #[arg(long)]
-    pub lockstep: bool,
+    /// `--realtime`, `--lockstep`; neither: the clock the host keeps.
+    #[command(flatten)]
+    pub clock: ClockArgs,
     /// The trajectory uploaded through the control socket.
     #[arg(long, default_value = "config/trajectory-exp1.json")]
     pub trajectory: PathBuf,
@@ -50,27 +47,6 @@ pub struct DemoArgs {
     /// address to open is printed.
     #[arg(long)]
     pub live: bool,
-}
-
-/// Runs the simulated KRC on its own thread, at a real-time priority just below the
-/// daemon's when the machine grants one (a KRC is a real-time controller too; on a loaded
-/// 2-core VM a normal thread misses cycles).
-pub(super) fn spawn_peer(
-    mut peer: Peer,
-    stop: Arc<AtomicBool>,
-    daemon_priority: u8,
-) -> std::thread::JoinHandle<std::result::Result<Summary, crate::sim::peer::PeerError>> {
-    std::thread::spawn(move || {
-        let config = crate::rt::RtConfig {
-            priority: daemon_priority.saturating_sub(1).max(1),
-            lock_memory: false,
-            prefault_stack_bytes: 0,
-            require_rt: false,
-            ..crate::rt::RtConfig::default()
-        };
-        let _ = crate::rt::configure_current_thread(&config);
-        peer.run(&stop)
-    })
 }
 
 /// The demo's private directory for its control socket: `lwrd-demo-<pid>` in the
@@ -140,78 +116,42 @@ fn remove_orphans(temp: &Path) {
 /// A configuration that does not load, a socket that does not bind, a trajectory the
 /// daemon refuses, or a session that does not reach its states in time.
 pub fn demo(args: &DemoArgs) -> Result<()> {
-    let DemoArgs { sim: sim_config, trajectory, out, lockstep, duration, .. } = args;
-    let (lockstep, duration) = (*lockstep, *duration);
+    let DemoArgs { sim, trajectory, out, duration, .. } = args;
     let file = args.config.load()?;
-    let mut config = file.daemon.clone();
-    config.fri.bind = "127.0.0.1:0".parse()?;
-    // The simulated KRC sends from loopback (and `require_rt` needs an address).
-    config.fri.robot = Some(crate::rt::RobotAddr::Ip(std::net::Ipv4Addr::LOCALHOST.into()));
-    if lockstep {
-        // The simulated robot's clock stands still while its thread waits for a CPU or for
-        // the recorder: that pause is no silence of the robot's.
-        config.fri.receive_timeout_ms = crate::rt::socket::MAX_RECEIVE_TIMEOUT_MS;
-    }
+    let clock = ClockChoice::choose(args.clock, file.daemon.rt.priority);
+    println!("lwrd demo: {}", clock.line());
     // A private socket, so that the demo never meets a daemon running on this machine.
     let dir = PrivateDir::create()?;
     let mut socket = file.socket.clone();
     socket.path = Some(dir.0.join("lwrd.sock"));
-    let daemon = Daemon::spawn(&config)?;
-    let report = daemon.rt_report();
-    let fri = daemon.local_addr();
-    println!(
-        "lwrd demo: daemon on {fri}, RT thread {} priority {}{}",
-        report.policy.name(),
-        report.priority,
-        if report.is_realtime() {
-            ""
-        } else {
-            " (not real-time on this machine: development mode)"
-        }
-    );
-    let mut sim = SimConfig::load(sim_config)?;
-    let clock = if lockstep { Clock::Lockstep } else { Clock::Realtime };
-    sim.apply(&Overrides {
-        remote: Some(fri),
-        clock: Some(clock),
-        quiet: true,
-        ..Overrides::default()
-    });
-    let mut peer = Peer::new(&sim)?;
-    println!("simulated KRC on {} ({clock:?} clock), {}", peer.local_addr()?, sim_config.display());
     // Every cycle into an MCAP file under `out`, plotted at the end.
     let mut record = file.record.clone();
     record.enabled = true;
     record.directory = out.to_owned();
     record.prefix = "demo".into();
-    let backlog = daemon.record_backlog();
-    if lockstep {
-        // Half the smallest queue on the way: the simulated world waits long before a
-        // record could be dropped.
-        let smallest = config.rt.queues.records.min(record.queue_records) as u64;
-        peer.set_backpressure(Backpressure { backlog: backlog.clone(), high_water: smallest / 2 });
-    }
-    let info = RecordingInfo::from_daemon_config(&config, &file.file)?;
-    let recording = Recording::new(record, info.clone(), backlog)?;
-    let service = Service::start(daemon, &socket, None, Some(recording))?;
-    println!("control socket {}", service.socket_path().display());
-    let mut live_config = file.live.clone();
-    live_config.enabled |= args.live;
-    let live = crate::live::start_if_enabled(&live_config, &service.handle(), &info)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    let peer = spawn_peer(peer, Arc::clone(&stop), config.rt.priority);
+    let setup = Setup { file: &file, sim, clock: &clock, socket, record, live: args.live };
+    let simulated = Simulated::start(setup)?;
+    let (fri, krc) = simulated.addresses;
+    let rt = &simulated.rt;
+    println!(
+        "daemon on {fri}, RT thread {} priority {}{}; simulated KRC on {krc} ({:?} clock), {}",
+        rt.policy.name(),
+        rt.priority,
+        if rt.is_realtime() { "" } else { " (not real-time on this machine: development mode)" },
+        clock.clock,
+        sim.display()
+    );
+    println!("control socket {}", simulated.service.socket_path().display());
 
-    let outcome = drive(service.socket_path(), trajectory, duration);
-    drop(live);
-    let (last, recorded) = service.stop()?;
-    stop.store(true, Ordering::Relaxed);
-    let summary: Summary = peer.join().map_err(|_| "the simulated KRC panicked")??;
+    let outcome = drive(simulated.service.socket_path(), trajectory, *duration);
+    let (last, recorded, summary) = simulated.stop()?;
     drop(dir);
     summarise(&last, &summary, &recorded);
-    let outcome = outcome.map_err(|e| match held_up(lockstep, summary.overruns, summary.cycles) {
-        Some(hint) => format!("{e}\n{hint}").into(),
-        None => e,
-    });
+    let outcome =
+        outcome.map_err(|e| match held_up(clock.clock, summary.overruns, summary.cycles) {
+            Some(hint) => format!("{e}\n{hint}").into(),
+            None => e,
+        });
     for file in recorded.iter().flat_map(|r| &r.files) {
         println!("recorded {}", file.display());
         let plotted = crate::record::plot_recording(file, &file.with_extension(""))?;
@@ -228,12 +168,13 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
 /// wall clock, so a host that stalls its threads for milliseconds (a busy or virtualised
 /// machine) stalls the robot's side and the daemon's alike, and the daemon stops as it
 /// would on the robot.
-fn held_up(lockstep: bool, overruns: u64, cycles: u64) -> Option<String> {
-    (!lockstep && overruns > 0).then(|| {
+fn held_up(clock: Clock, overruns: u64, cycles: u64) -> Option<String> {
+    (clock == Clock::Realtime && overruns > 0).then(|| {
         format!(
             "  the simulated KRC was itself held up: {overruns} of its {cycles} cycles started \
              over half a period late, so this machine did not keep the 1 ms timing; \
-             `lwrd demo --lockstep` runs the same demo on simulated time"
+             `lwrd demo` without --realtime runs the same demo on simulated time at real-time \
+             pace"
         )
     })
 }
@@ -340,13 +281,15 @@ fn summarise(status: &Status, peer: &Summary, recorded: &[RecordSummary]) {
 #[cfg(test)]
 mod tests {
     use super::held_up;
+    use crate::sim::peer::Clock;
 
     /// The hint names the count and the way out, only for a real-time run that was held up.
     #[test]
     fn a_failed_demo_says_when_the_machine_did_not_keep_time() {
-        let hint = held_up(false, 41, 3105).expect("a hint");
-        assert!(hint.contains("41 of its 3105 cycles") && hint.contains("--lockstep"), "{hint}");
-        assert_eq!(held_up(false, 0, 3105), None);
-        assert_eq!(held_up(true, 41, 3105), None);
+        let hint = held_up(Clock::Realtime, 41, 3105).expect("a hint");
+        assert!(hint.contains("41 of its 3105 cycles") && hint.contains("--realtime"), "{hint}");
+        assert_eq!(held_up(Clock::Realtime, 0, 3105), None);
+        assert_eq!(held_up(Clock::Paced, 41, 3105), None);
+        assert_eq!(held_up(Clock::Lockstep, 41, 3105), None);
     }
 }

@@ -7,6 +7,8 @@
 //!
 //! - [`run`]: `lwrd run`, the daemon on the robot PC.
 //! - [`demo`]: `lwrd demo`, the whole system without hardware.
+//! - [`simulated`]: the daemon and the simulated KRC in one process, on the clock the host
+//!   keeps, as `lwrd demo` and `lwrd run --sim` assemble them.
 //! - [`bench`](mod@bench): `lwrd bench loop`, the loop's timing against the simulated KRC.
 //! - [`check`]: `lwrd check`, the robot PC's self-test.
 //! - [`config`]: the configuration file as a whole, and `lwrd config show`.
@@ -25,6 +27,7 @@ pub mod eval;
 pub mod paper;
 pub mod plot;
 pub mod run;
+pub mod simulated;
 
 use clap::{Parser, Subcommand};
 use std::error::Error;
@@ -55,7 +58,8 @@ pub enum Command {
     /// Benchmarks: `loop`, the daemon against the simulated KRC on its real-time clock.
     Bench(bench::BenchArgs),
     /// Run the daemon (on the robot PC): the RT thread, the FRI socket, systemd READY=1 and
-    /// watchdog; SIGTERM stops it cleanly.
+    /// watchdog; SIGTERM stops it cleanly. `--sim`: with the simulated KRC in the same
+    /// process, serving the control socket until stopped.
     Run(run::RunArgs),
     /// Self-test of the robot PC, without the robot: real-time privileges, memory locking,
     /// kernel, clock source, CPU governor, isolated CPUs, the configuration, the FRI port,

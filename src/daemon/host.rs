@@ -87,8 +87,8 @@ impl Daemon {
     ///
     /// # Errors
     /// [`DaemonError`] naming what failed; nothing keeps running then. With
-    /// `rt.require_rt = true`, an unset `fri.robot` is refused ([`ConfigError::Value`]), and
-    /// so is a busy-poll window over [`rt::SHARED_CPU_BUSY_POLL_US`] unless `rt.cpu` is an
+    /// `rt.require_rt = true`, an unset `fri.robot` is refused ([`ConfigError::Value`]), so
+    /// is `fri.peer = "lockstep"`, and so is a busy-poll window over [`rt::SHARED_CPU_BUSY_POLL_US`] unless `rt.cpu` is an
     /// isolated core; with `false` the latter is a warning in [`Daemon::rt_report`].
     pub fn spawn(config: &DaemonConfig) -> Result<Self, DaemonError> {
         if config.rt.require_rt && config.fri.robot.is_none() {
@@ -97,6 +97,17 @@ impl Daemon {
                 value: "<unset>".into(),
                 reason: "rt.require_rt = true needs the KRC's address: without it the first \
                          source on the network to send a valid measurement takes the FRI session"
+                    .into(),
+            }
+            .into());
+        }
+        if config.rt.require_rt && config.fri.peer == rt::FriPeer::Lockstep {
+            return Err(ConfigError::Value {
+                key: "fri.peer".into(),
+                value: "\"lockstep\"".into(),
+                reason: "a lockstep peer is a simulated KRC, and its silence is judged over a \
+                         second: rt.require_rt = true is the robot PC's setting, where the KRC \
+                         is \"krc\""
                     .into(),
             }
             .into());

@@ -109,11 +109,13 @@
 //! bind = "0.0.0.0:49938"        # local address of the FRI socket
 //! robot = "192.168.0.20"        # accept packets only from here (IP or IP:port); absent: any
 //! receive_timeout_ms = 5        # recv gives up after this: the loop looks around, then waits again
+//! peer = "krc"                  # "lockstep": a lockstep simulated KRC (silence judged over 1 s)
 //! dscp = 46                     # DSCP of the answers (46 = EF); 0 = best effort
 //! priority = 6                  # SO_PRIORITY (Linux; optional)
 //! ```
 
 pub mod channels;
+pub mod probe;
 pub mod socket;
 pub mod stats;
 pub mod systemd;
@@ -123,7 +125,7 @@ pub use channels::{
     Backlog, ChannelError, HostEnd, PayloadPoll, QueueConfig, RtEnd, prefault, rt_channels,
 };
 pub use socket::{
-    BusyPollCounts, FriSocket, FriSocketConfig, Received, RecvError, RobotAddr,
+    BusyPollCounts, FriPeer, FriSocket, FriSocketConfig, Received, RecvError, RobotAddr,
     SHARED_CPU_BUSY_POLL_US, SendError, SocketError, SocketReport,
 };
 pub use stats::{

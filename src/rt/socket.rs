@@ -155,6 +155,22 @@ impl fmt::Display for RobotAddr {
     }
 }
 
+/// What is at the other end of the FRI socket: it says how the robot's silence is judged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FriPeer {
+    /// The KRC, or a simulated KRC on its real-time clock: `fri.receive_timeout_ms` of wall
+    /// clock without a measurement is the robot's silence.
+    #[default]
+    Krc,
+    /// A simulated KRC on a lockstep clock (`lwrd sim-peer --clock lockstep` or `paced`),
+    /// whose clock stands still while its process waits for a CPU: the wall clock says
+    /// nothing about the robot's time, so the receive timeout is
+    /// [`MAX_RECEIVE_TIMEOUT_MS`] whatever `fri.receive_timeout_ms` says. `lwrd run`
+    /// refuses it where `rt.require_rt = true` (the robot PC).
+    Lockstep,
+}
+
 /// The `[fri]` section: the UDP socket the robot talks to.
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
@@ -164,8 +180,11 @@ pub struct FriSocketConfig {
     /// Accept packets only from this address (IP, or IP and port). Default: absent, any
     /// source is accepted (development, the simulated peer).
     pub robot: Option<RobotAddr>,
-    /// How long one `recv` waits \[ms\], 1..=1000. Default 5.
+    /// How long one `recv` waits \[ms\], 1..=1000. Default 5. With `peer = "lockstep"`,
+    /// 1000 whatever is set.
     pub receive_timeout_ms: u64,
+    /// What is at the other end, `"krc"` or `"lockstep"` ([`FriPeer`]). Default `"krc"`.
+    pub peer: FriPeer,
     /// Busy-poll window \[µs\], 0..=850: `recv` polls without sleeping from this long before
     /// the next measurement's expected arrival to this long after it (module docs). 0 = never
     /// busy-poll. Default [`DEFAULT_BUSY_POLL_US`].
@@ -184,6 +203,7 @@ impl Default for FriSocketConfig {
             bind: SocketAddr::new(IpAddr::V4(Ipv4Addr::UNSPECIFIED), FRI_PORT),
             robot: None,
             receive_timeout_ms: DEFAULT_RECEIVE_TIMEOUT_MS,
+            peer: FriPeer::Krc,
             busy_poll_us: DEFAULT_BUSY_POLL_US,
             dscp: Some(DEFAULT_DSCP),
             priority: None,
@@ -192,9 +212,18 @@ impl Default for FriSocketConfig {
 }
 
 impl FriSocketConfig {
-    /// The receive timeout.
+    /// The receive timeout in force \[ms\]: `receive_timeout_ms`, or
+    /// [`MAX_RECEIVE_TIMEOUT_MS`] for a lockstep peer.
+    pub fn effective_receive_timeout_ms(&self) -> u64 {
+        match self.peer {
+            FriPeer::Krc => self.receive_timeout_ms,
+            FriPeer::Lockstep => MAX_RECEIVE_TIMEOUT_MS,
+        }
+    }
+
+    /// The receive timeout in force ([`Self::effective_receive_timeout_ms`]).
     pub fn receive_timeout(&self) -> Duration {
-        Duration::from_millis(self.receive_timeout_ms)
+        Duration::from_millis(self.effective_receive_timeout_ms())
     }
 
     /// Checks every key.
@@ -268,8 +297,10 @@ impl FriSocketConfig {
 pub struct SocketReport {
     /// The bound address (the real port when `fri.bind` had port 0).
     pub local: SocketAddr,
-    /// The receive timeout \[ms\] (`ppoll`'s).
+    /// The receive timeout in force \[ms\] (`ppoll`'s; 1000 for a lockstep peer).
     pub receive_timeout_ms: u64,
+    /// What is at the other end.
+    pub peer: FriPeer,
     /// The busy-poll window \[µs\] (0: none).
     pub busy_poll_us: u64,
     /// The DSCP read back from `IP_TOS` / `IPV6_TCLASS`, if it could be read.
@@ -285,6 +316,9 @@ pub struct SocketReport {
 impl fmt::Display for SocketReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "FRI socket {}: receive timeout {} ms", self.local, self.receive_timeout_ms)?;
+        if self.peer == FriPeer::Lockstep {
+            write!(f, " (a lockstep simulated KRC)")?;
+        }
         if self.busy_poll_us > 0 {
             write!(f, ", busy-poll ±{} µs", self.busy_poll_us)?;
         }
@@ -517,7 +551,8 @@ impl FriSocket {
             .ok_or(SocketError::Option { option: "getsockname", errno: Errno(libc::EINVAL) })?;
         let report = SocketReport {
             local,
-            receive_timeout_ms: config.receive_timeout_ms,
+            receive_timeout_ms: config.effective_receive_timeout_ms(),
+            peer: config.peer,
             busy_poll_us: config.busy_poll_us,
             dscp,
             priority,

@@ -29,7 +29,15 @@
 //!   goes out while more records than its high-water mark are on their way to the disk, so
 //!   a slow disk or a starved recorder slows the simulation down instead of losing records
 //!   (simulated time stands still meanwhile; the remote must not take the pause for a
-//!   silent robot: the daemon's `fri.receive_timeout_ms` is raised for a lockstep run).
+//!   silent robot: the daemon takes `fri.peer = "lockstep"` for a lockstep peer, which
+//!   judges silence over a second instead of `fri.receive_timeout_ms`).
+//! - **`paced`**: lockstep, paced to real time: each cycle waits for its answer as in
+//!   lockstep, and cycle `k` also starts no earlier than `start + k T` of wall clock, so a
+//!   10 s trajectory takes 10 s, as it would on the robot. When the peer or the remote is
+//!   held up (a busy or virtualised host), simulated time stops with them instead of running
+//!   on without answers: nothing faults because the host was slow. A cycle that starts more
+//!   than half a period late is counted as an overrun and the schedule starts again from now
+//!   (no rush to catch up). The datagram stream is the lockstep one, byte for byte.
 //!
 //! # Addresses
 //!
@@ -119,6 +127,9 @@ fn bad(key: &str, value: impl std::fmt::Display, reason: &str) -> PeerError {
     }
 }
 
+/// Longest `peer.timeout_ms` accepted \[ms\]: a minute of wall clock without an answer.
+pub const MAX_TIMEOUT_MS: u32 = 60_000;
+
 /// How the peer keeps time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
@@ -127,6 +138,8 @@ pub enum Clock {
     Realtime,
     /// The next measurement when the answer is in; simulated time, deterministic.
     Lockstep,
+    /// Lockstep, and no faster than the wall clock: simulated time, at real-time pace.
+    Paced,
 }
 
 /// The `[peer]` section: the transport.
@@ -141,7 +154,8 @@ pub struct PeerConfig {
     pub period_ms: u32,
     /// The clock.
     pub clock: Clock,
-    /// Lockstep: the longest wall-clock wait for an answer \[ms\].
+    /// Lockstep and paced: the longest wall-clock wait for an answer \[ms\],
+    /// 1..=[`MAX_TIMEOUT_MS`].
     pub timeout_ms: u32,
     /// Stop after this many cycles.
     pub cycles: Option<u64>,
@@ -499,8 +513,12 @@ impl SimConfig {
         if !(1..=100).contains(&p.period_ms) {
             return Err(bad("peer.period_ms", p.period_ms, "must be 1..=100 (the friOpen period)"));
         }
-        if p.timeout_ms == 0 {
-            return Err(bad("peer.timeout_ms", 0, "must be ≥ 1"));
+        if !(1..=MAX_TIMEOUT_MS).contains(&p.timeout_ms) {
+            return Err(bad(
+                "peer.timeout_ms",
+                p.timeout_ms,
+                &format!("must be in 1..={MAX_TIMEOUT_MS} [ms]"),
+            ));
         }
         if p.cycles == Some(0) {
             return Err(bad("peer.cycles", 0, "must be ≥ 1"));
@@ -632,10 +650,11 @@ pub struct Overrides {
     /// FRI period in ms, 1..=100 [peer.period_ms].
     #[arg(long = "period", visible_alias = "period-ms")]
     pub period_ms: Option<u32>,
-    /// realtime or lockstep [peer.clock].
+    /// realtime, lockstep or paced (lockstep at real-time pace) [peer.clock].
     #[arg(long, value_enum)]
     pub clock: Option<Clock>,
-    /// Lockstep: longest wait for an answer, ms of wall clock [peer.timeout_ms].
+    /// Lockstep and paced: longest wait for an answer, ms of wall clock, 1..=60000
+    /// [peer.timeout_ms].
     #[arg(long)]
     pub timeout_ms: Option<u32>,
     /// Stop after this many cycles [peer.cycles].
@@ -718,10 +737,10 @@ pub struct Summary {
     pub received: u64,
     /// Datagrams from other addresses, ignored.
     pub foreign: u64,
-    /// Lockstep: cycles that waited the whole timeout.
+    /// Lockstep and paced: cycles that waited the whole timeout.
     pub timeouts: u64,
-    /// Realtime: cycles that started more than half a period late (the schedule started
-    /// again from each).
+    /// Realtime and paced: cycles that started more than half a period late (the schedule
+    /// started again from each).
     pub overruns: u64,
     /// Realtime: cycles ended as their answer came in (the others end at the deadline).
     pub ended_by_answer: u64,
@@ -773,7 +792,7 @@ impl std::fmt::Display for Summary {
         )?;
         writeln!(
             f,
-            "  lockstep timeouts {}, realtime overruns {} (cycles ended by their answer {}), \
+            "  lockstep timeouts {}, overruns {} (cycles ended by their answer {}), \
              waits for the recorder {} ({:.3} s)",
             self.timeouts,
             self.overruns,
@@ -1077,7 +1096,8 @@ impl Peer {
         );
         let started = Instant::now();
         let result = match self.config.clock {
-            Clock::Lockstep => self.run_lockstep(stop),
+            Clock::Lockstep => self.run_lockstep(stop, None),
+            Clock::Paced => self.run_lockstep(stop, Some(started)),
             Clock::Realtime => self.run_realtime(stop, started),
         };
         let s = &mut self.summary;
@@ -1096,9 +1116,12 @@ impl Peer {
         result.map(|()| self.summary.clone())
     }
 
-    fn run_lockstep(&mut self, stop: &AtomicBool) -> Result<(), PeerError> {
+    /// Lockstep; with `paced`, the wall-clock instant of cycle 0, each cycle also waits for
+    /// its instant on the wall clock.
+    fn run_lockstep(&mut self, stop: &AtomicBool, paced: Option<Instant>) -> Result<(), PeerError> {
         let period = self.krc.period();
         let timeout = Duration::from_millis(u64::from(self.config.timeout_ms));
+        let mut pace = paced.map(|start| Pace::new(start, self.krc.cycle(), self.config.period_ms));
         let mut buf = [0u8; 2048];
         // The newest measurement put on the wire (its own sequence number), and the last one
         // built: a remote answers measurements newer than all before (the daemon ignores
@@ -1108,6 +1131,11 @@ impl Peer {
         let mut expected: Vec<(u16, f64)> = Vec::with_capacity(8);
         while !self.done(stop) {
             self.wait_for_backlog(stop);
+            if let Some(pace) = &mut pace
+                && pace.wait(self.krc.cycle())
+            {
+                self.summary.overruns += 1;
+            }
             self.start_of_cycle();
             let t = self.krc.time();
             let deadline = t + period;
@@ -1246,6 +1274,37 @@ impl Peer {
             }
         }
         Ok(())
+    }
+}
+
+/// The wall-clock schedule of a paced run: cycle `first` starts at `anchor`, each one a
+/// period after the one before.
+struct Pace {
+    anchor: Instant,
+    first: u64,
+    period: Duration,
+}
+
+impl Pace {
+    fn new(anchor: Instant, first: u64, period_ms: u32) -> Self {
+        Self { anchor, first, period: Duration::from_millis(u64::from(period_ms)) }
+    }
+
+    /// Sleeps until cycle `k`'s instant; true when it was already over half a period past
+    /// (the schedule then starts again from now).
+    fn wait(&mut self, k: u64) -> bool {
+        let n = u32::try_from(k - self.first).unwrap_or(u32::MAX);
+        let begin = self.anchor + self.period * n;
+        let now = Instant::now();
+        if now < begin {
+            std::thread::sleep(begin - now);
+            false
+        } else if now > begin + self.period / 2 {
+            (self.anchor, self.first) = (now, k);
+            true
+        } else {
+            false
+        }
     }
 }
 

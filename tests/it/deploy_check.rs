@@ -173,13 +173,14 @@ fn without_require_rt_every_item_has_a_verdict_and_none_fails() {
     assert!(n("missed") >= n("longest_miss_run"));
 
     // The timer probe: 500 wake-ups, their lateness in order, PASS exactly when none was
-    // over half a period late.
+    // over half a period late on a machine that is not virtual.
     let t = &item(&report, "timer");
     let d = &t["details"];
     let n = |key: &str| d[key].as_f64().unwrap_or_else(|| panic!("timer.{key}: {t:#}"));
     assert_eq!(n("wakeups"), 500.0, "{t:#}");
     assert!(n("p50_us") <= n("p99_us") && n("p99_us") <= n("max_us"), "{t:#}");
-    assert_eq!(t["verdict"] == "PASS", n("late") == 0.0, "{t:#}");
+    let trusted = n("late") == 0.0 && d["virtualised"] == false;
+    assert_eq!(t["verdict"] == "PASS", trusted, "{t:#}");
     assert!(t["reason"].as_str().unwrap().starts_with("500 timer wake-ups of 1 ms at "), "{t:#}");
 
     // Verdicts this test can find out by itself.
