@@ -25,8 +25,8 @@ pub enum ControlCommand {
         /// Joint velocities (default zero).
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         dq: Vec<f64>,
-        /// Desired values per level (JSON, see the README); default: hold every level where
-        /// it is.
+        /// Desired values per level (JSON, see docs/models.md); default: hold every level
+        /// where it is.
         #[arg(long)]
         des: Option<PathBuf>,
         /// The control law.

@@ -32,7 +32,12 @@ impl Load {
     /// The largest absolute component of the load [N, N·m] (for checks and messages).
     pub fn magnitude(&self) -> f64 {
         match self {
-            Load::Wrench { force, torque, .. } => force.amax().max(torque.amax()),
+            // Not nalgebra's `amax`, whose comparisons pass over a NaN.
+            Load::Wrench { force, torque, .. } => {
+                force.iter().chain(torque.iter()).fold(0.0, |m: f64, v| {
+                    if m.is_nan() || v.is_nan() { f64::NAN } else { m.max(v.abs()) }
+                })
+            }
             Load::JointTorque { torque, .. } => torque.abs(),
         }
     }

@@ -255,6 +255,24 @@ fn loads_map_to_joint_torques_inside_their_windows() {
         p.add_load(ScheduledLoad::new(0.3, 0.2, wrench_load(tcp))),
         Err(SimError::BadLoad { .. })
     ));
+    // A NaN or an infinity in any component of a wrench, beside finite ones.
+    for bad in [f64::NAN, f64::INFINITY] {
+        for k in 0..6 {
+            let Load::Wrench { frame, mut force, mut torque } = wrench_load(tcp) else {
+                unreachable!()
+            };
+            if k < 3 {
+                force[k] = bad
+            } else {
+                torque[k - 3] = bad
+            }
+            let load = Load::Wrench { frame, force, torque };
+            assert!(
+                matches!(p.add_load(ScheduledLoad::always(load)), Err(SimError::BadLoad { .. })),
+                "component {k} = {bad} is refused"
+            );
+        }
+    }
     assert_eq!(p.loads().len(), 2);
 }
 
