@@ -14,7 +14,7 @@ use crate::daemon::{N, Status};
 use crate::model::Model;
 use crate::record::{RecordConfig, RecordError, RecordSummary, Recorder, RecordingInfo};
 use crate::rt::Backlog;
-use crate::trajectory::{Plan, Summary, TrajectoryLimits, Upload};
+use crate::trajectory::{Plan, Summary, TrajectoryError, TrajectoryLimits, Upload};
 use serde_json::Value;
 use std::sync::{Arc, Mutex, mpsc};
 use tokio::sync::oneshot;
@@ -231,23 +231,32 @@ fn recording_failed(e: RecordError) -> RpcError {
 }
 
 /// An upload's plan: parsed (JSON or CSV) and built against the hierarchy, model and limits.
+///
+/// A refusal of JSON names the field (`params.trajectory.points[2].q[4]`); of CSV, the field
+/// is `params.csv` and the message names the cell, `not_finite: line 4, column q4 = NaN: …`
+/// (the trajectory error's field is the cell, [`TrajectoryError::field`]).
 fn build(
     params: UploadParams,
     hierarchy: &Hierarchy<N>,
     model: &Model<N>,
     limits: &TrajectoryLimits,
 ) -> Result<(Plan<N>, Summary), RpcError> {
-    let (upload, prefix) = match (params.trajectory, params.csv) {
-        (Some(doc), None) => (Upload::from_json(&doc.to_string(), limits), "params.trajectory"),
-        (None, Some(csv)) => (Upload::from_csv(&csv, N, limits), "params.csv"),
-        _ => {
-            return Err(RpcError::at(
-                ErrorCode::InvalidParams,
-                "params",
-                "give exactly one of \"trajectory\" (JSON) and \"csv\"",
-            ));
-        }
-    };
-    let upload = upload.map_err(|e| trajectory_error(&e, prefix))?;
-    Plan::build(&upload, hierarchy, model, limits).map_err(|e| trajectory_error(&e, prefix))
+    let (upload, refused): (_, fn(TrajectoryError) -> RpcError) =
+        match (params.trajectory, params.csv) {
+            (Some(doc), None) => (Upload::from_json(&doc.to_string(), limits), |e| {
+                trajectory_error(&e, "params.trajectory")
+            }),
+            (None, Some(csv)) => (Upload::from_csv(&csv, N, limits), |e| RpcError {
+                field: Some("params.csv".into()),
+                ..trajectory_error(&e, "params.csv")
+            }),
+            _ => {
+                return Err(RpcError::at(
+                    ErrorCode::InvalidParams,
+                    "params",
+                    "give exactly one of \"trajectory\" (JSON) and \"csv\"",
+                ));
+            }
+        };
+    Plan::build(&upload.map_err(refused)?, hierarchy, model, limits).map_err(refused)
 }

@@ -254,8 +254,9 @@ impl<const N: usize> Plan<N> {
     /// every [`CHECK_PERIOD`] of joint positions, speeds and accelerations.
     ///
     /// # Errors
-    /// A [`TrajectoryError`] naming the level, waypoint and value at fault (see its variants);
-    /// `limits` themselves are validated first ([`TrajectoryLimits::validate`]).
+    /// A [`TrajectoryError`] naming the level, waypoint and value at fault (see its variants;
+    /// for a CSV upload the line and column, see [`TrajectoryError::field`]); `limits`
+    /// themselves are validated first ([`TrajectoryLimits::validate`]).
     pub fn build(
         upload: &Upload,
         hierarchy: &Hierarchy<N>,
@@ -263,7 +264,7 @@ impl<const N: usize> Plan<N> {
         limits: &TrajectoryLimits,
     ) -> Result<(Self, Summary), TrajectoryError> {
         limits.validate()?;
-        let mut levels: Vec<LevelSpec> = hierarchy
+        let levels: Vec<LevelSpec> = hierarchy
             .levels()
             .iter()
             .enumerate()
@@ -316,6 +317,21 @@ impl<const N: usize> Plan<N> {
                 }
             })
             .collect();
+        Self::build_levels(upload, hierarchy, model, limits, levels).map_err(|e| match upload {
+            // From CSV: the errors name the line and column rather than the point's field.
+            Upload::Joints(joints) => joints.locate(e),
+            Upload::Levels(_) => e,
+        })
+    }
+
+    /// [`Plan::build`] once the levels' bounds are known.
+    fn build_levels(
+        upload: &Upload,
+        hierarchy: &Hierarchy<N>,
+        model: &Model<N>,
+        limits: &TrajectoryLimits,
+        mut levels: Vec<LevelSpec>,
+    ) -> Result<(Self, Summary), TrajectoryError> {
         let (form, tracks) = match upload {
             Upload::Levels(uploads) => (Form::Levels, level_tracks(uploads, &mut levels, limits)?),
             Upload::Joints(joints) => {

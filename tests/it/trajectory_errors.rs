@@ -80,14 +80,139 @@ fn invalid_json_names_the_unknown_field_with_line_and_column() {
 fn invalid_csv() {
     let limits = TrajectoryLimits::default();
     let e = Upload::from_csv("0,1,2,3\n", 7, &limits).unwrap_err();
-    assert_error(&e, "invalid_csv", None, &["line 1", "4 columns", "8 (t, q1..q7)"]);
+    assert_error(&e, "invalid_csv", None, &["line 1: ", "4 columns", "8 (t, q1..q7)"]);
     let e = Upload::from_csv("0,1,2,3,4,5,6,7\n1,1,2,x3,4,5,6,7\n", 7, &limits).unwrap_err();
-    assert_error(&e, "invalid_csv", None, &["line 2", "column 4 (q3)", "\"x3\""]);
+    assert_error(&e, "invalid_csv", None, &["line 2, column q3: \"x3\" is not a number"]);
     let e = Upload::from_csv("t,q1,q2,q3,q4,q5,q6,qq7\n", 7, &limits).unwrap_err();
-    assert_error(&e, "invalid_csv", None, &["line 1", "column 8", "\"qq7\"", "\"q7\""]);
+    assert_error(&e, "invalid_csv", None, &["line 1, column q7: ", "\"qq7\"", "expected \"q7\""]);
     let e = Upload::from_csv("0,1,2,3,4,5,6,7\n1,1,2,3,4,5,6,7,0,0,0,0,0,0,0\n", 7, &limits)
         .unwrap_err();
-    assert_error(&e, "invalid_csv", None, &["line 2", "15 columns", "above have 8"]);
+    assert_error(&e, "invalid_csv", None, &["line 2: ", "15 columns", "above have 8"]);
+}
+
+/// The CSV lines of `rows` (each a line, as an editor numbers them) as an upload.
+fn csv(rows: &[&str]) -> Upload {
+    let text = rows.iter().map(|r| format!("{r}\n")).collect::<String>();
+    Upload::from_csv(&text, 7, &TrajectoryLimits::default()).unwrap()
+}
+
+/// The error of building the CSV lines `rows` with `limits`.
+fn csv_error_with(rows: &[&str], limits: &TrajectoryLimits) -> TrajectoryError {
+    let (hierarchy, model, _) = lwr();
+    match Plan::build(&csv(rows), &hierarchy, &model, limits) {
+        Ok(_) => panic!("{rows:?} was accepted"),
+        Err(e) => e,
+    }
+}
+
+fn csv_error(rows: &[&str]) -> TrajectoryError {
+    csv_error_with(rows, &TrajectoryLimits::default())
+}
+
+/// The start pose q0, as the CSV's q1..q7.
+const Q0: &str = "-0.7,-0.554,0.22,1.45,-0.24,-1.1,0.4";
+
+#[test]
+fn csv_lines_count_every_line_as_an_editor_does() {
+    let limits = TrajectoryLimits::default();
+    let text =
+        format!("# a comment\r\nt,q1,q2,q3,q4,q5,q6,q7\r\n\r\n0,{Q0}\r\n# another\n\n2,{Q0}");
+    let Upload::Joints(upload) = Upload::from_csv(&text, 7, &limits).unwrap() else { panic!() };
+    assert_eq!(upload.lines, Some(vec![4, 7]));
+    // A cell that is not a number, after comment and blank lines.
+    let text = format!("# a comment\n\nt,q1,q2,q3,q4,q5,q6,q7\n#\n0,{Q0}\n1,1,2,x3,4,5,6,7\n");
+    let e = Upload::from_csv(&text, 7, &limits).unwrap_err();
+    assert_error(&e, "invalid_csv", None, &["line 6, column q3: \"x3\" is not a number"]);
+    assert!(matches!(e, TrajectoryError::Csv { line: 6, .. }), "{e:?}");
+    // The shipped example: three comment lines and the header before its first point.
+    let text =
+        std::fs::read_to_string(crate::common::repo_path("config/trajectory-joints.csv")).unwrap();
+    let Upload::Joints(upload) = Upload::from_csv(&text, 7, &limits).unwrap() else { panic!() };
+    assert_eq!(upload.lines, Some(vec![5, 6, 7, 8]));
+}
+
+#[test]
+fn csv_values_are_named_by_line_and_column() {
+    let header = "t,q1,q2,q3,q4,q5,q6,q7";
+    let (p0, p1) = (format!("0.0,{Q0}"), format!("1.0,{Q0}"));
+    // Not finite: line 5 is the file's fifth line (a comment, the header, a blank line).
+    let nan = "2.0,-0.7,-0.554,0.22,nan,-0.24,-1.1,0.4";
+    let e = csv_error(&["# q0 and back", header, "", &p0, nan]);
+    assert_error(&e, "not_finite", Some("line 5, column q4"), &["line 5, column q4 = NaN"]);
+    let e = csv_error(&[header, &p0, &format!("inf,{Q0}")]);
+    assert_error(&e, "not_finite", Some("line 3, column t"), &["= inf"]);
+    // Out of its joint's limits.
+    let far = "1.0,-0.7,2.5,0.22,1.45,-0.24,-1.1,0.4";
+    let e = csv_error(&[header, &p0, "# far", far]);
+    assert_error(
+        &e,
+        "joint_limit",
+        Some("line 4, column q2"),
+        &["line 4, column q2: joint lwr_a2_joint at 2.5 rad"],
+    );
+    // Times not increasing; too late.
+    let e = csv_error(&[header, &p0, &p1, &p1]);
+    assert_error(&e, "invalid_time", Some("line 4, column t"), &["= 1 s", "previous time 1 s"]);
+    let e = csv_error(&[header, &p0, &format!("4000,{Q0}")]);
+    assert_error(&e, "too_long", Some("line 3, column t"), &["4000 s", "max_duration"]);
+    // A moving boundary: the columns of the rates.
+    let zeros = "0,0,0,0,0,0,0";
+    let e = csv_error(&[&format!("0.0,{Q0},0,0,0.1,0,0,0,0"), &format!("1.0,{Q0},{zeros}")]);
+    assert_error(
+        &e,
+        "moving_boundary",
+        Some("line 1, columns qd1..qd7"),
+        &["[0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0]"],
+    );
+    // No points: the CSV is named.
+    let e = csv_error(&["# nothing", header]);
+    assert_error(&e, "no_waypoints", Some("the CSV"), &["the CSV is empty"]);
+    let limits = TrajectoryLimits { max_waypoints: 1, ..Default::default() };
+    let e = csv_error_with(&[header, &p0, &p1], &limits);
+    assert_error(&e, "too_many_waypoints", Some("the CSV"), &["2 entries", "max_waypoints"]);
+}
+
+#[test]
+fn csv_bounds_between_points_name_the_lines_around() {
+    let mut limits = TrajectoryLimits::default();
+    limits.joints.acceleration = 100.0;
+    let header = "t,q1,q2,q3,q4,q5,q6,q7";
+    let p0 = format!("0.0,{Q0}");
+    let p1 = format!("1.0,{Q0}");
+    // q7 from 0.4 to 1.4 rad in 1 s: above lwr_a6_joint's speed bound halfway.
+    let fast = "2.0,-0.7,-0.554,0.22,1.45,-0.24,-1.1,1.4";
+    let e = csv_error_with(&[header, &p0, "# then fast", &p1, fast], &limits);
+    assert_error(
+        &e,
+        "velocity_limit",
+        Some("between lines 4 and 5"),
+        &["between lines 4 and 5: joint lwr_a6_joint moves at", "t = 1."],
+    );
+    // Passing a joint limit between two points within it.
+    let (q, rest) = ("-0.554,0.22,1.45,-0.24,-1.1,0.4", "0,0,0,0,0,0");
+    let e = csv_error(&[
+        &format!("0,2.5,{q},0,{rest}"),
+        &format!("2,2.95,{q},0.3,{rest}"),
+        &format!("4,2.5,{q},0,{rest}"),
+    ]);
+    assert_error(&e, "joint_limit", Some("between lines 2 and 3"), &["lwr_a1_joint", "t = 2."]);
+    // A level's bound after the mapping onto the hierarchy (the TCP's speed, 1 cm/s at most
+    // here, while joint 1 turns by 0.1 rad in 1 s).
+    let mut limits = TrajectoryLimits::default();
+    limits.translation.velocity = 0.01;
+    let turned = "2.0,-0.6,-0.554,0.22,1.45,-0.24,-1.1,0.4";
+    let e = csv_error_with(&[header, &p0, &p1, turned], &limits);
+    assert_error(
+        &e,
+        "velocity_limit",
+        Some("between lines 3 and 4"),
+        &["between lines 3 and 4: level 1 (tcp translation) moves at"],
+    );
+    // The JSON form keeps its fields.
+    let e = error(&format!(
+        r#"{{"version": 1, "points": [{{"t": 0, "q": [{Q0}]}}, {{"t": 1, "q": [{Q0}]}}, {{"t": 2, "q": [-0.7, -0.554, 0.22, 1.45, -0.24, -1.1, 1.4]}}]}}"#
+    ));
+    assert_eq!(e.field(), Some("points"), "{e}");
 }
 
 #[test]
@@ -151,14 +276,11 @@ fn too_many_segments() {
 
 #[test]
 fn not_finite() {
-    let (hierarchy, model, _) = lwr();
-    let limits = TrajectoryLimits::default();
-    let upload = Upload::from_csv("0,-0.7,-0.554,nan,1.45,-0.24,-1.1,0.4\n", 7, &limits).unwrap();
-    let e = Plan::build(&upload, &hierarchy, &model, &limits).unwrap_err();
-    assert_error(&e, "not_finite", Some("points[1].q[3]"), &["NaN"]);
-    let upload = Upload::from_csv("inf,-0.7,-0.554,0.2,1.45,-0.24,-1.1,0.4\n", 7, &limits).unwrap();
-    let e = Plan::build(&upload, &hierarchy, &model, &limits).unwrap_err();
-    assert_error(&e, "not_finite", Some("points[1].t"), &["inf"]);
+    // Possible in CSV only (JSON has no NaN); the field is the CSV's cell.
+    let e = csv_error(&["0,-0.7,-0.554,nan,1.45,-0.24,-1.1,0.4"]);
+    assert_error(&e, "not_finite", Some("line 1, column q3"), &["NaN"]);
+    let e = csv_error(&["inf,-0.7,-0.554,0.2,1.45,-0.24,-1.1,0.4"]);
+    assert_error(&e, "not_finite", Some("line 1, column t"), &["inf"]);
 }
 
 #[test]

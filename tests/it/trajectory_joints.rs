@@ -109,17 +109,21 @@ fn json_and_csv_examples_give_the_same_plan() {
     let csv = std::fs::read_to_string(repo_path("config/trajectory-joints.csv")).unwrap();
     let csv = Upload::from_csv(&csv, 7, &limits).unwrap();
     let Upload::Joints(JointUpload { points, .. }) = joints_json() else { panic!() };
-    let Upload::Joints(JointUpload { points: csv_points, joint_names }) = &csv else { panic!() };
+    let Upload::Joints(JointUpload { points: csv_points, joint_names, .. }) = &csv else {
+        panic!()
+    };
     assert_eq!(&points, csv_points);
     assert_eq!(joint_names, &None);
-    // Without the header and the comments, too.
+    // Without the header and the comments, too (the same points, on other lines).
     let bare: String = std::fs::read_to_string(repo_path("config/trajectory-joints.csv"))
         .unwrap()
         .lines()
         .filter(|l| !l.starts_with('#') && !l.starts_with('t'))
         .map(|l| format!(" {} \n", l.replace(',', " , ")))
         .collect();
-    assert_eq!(Upload::from_csv(&bare, 7, &limits).unwrap(), csv);
+    let Upload::Joints(bare) = Upload::from_csv(&bare, 7, &limits).unwrap() else { panic!() };
+    assert_eq!(&bare.points, csv_points);
+    assert_eq!(bare.lines, Some((1..=csv_points.len()).collect()));
     let (a, _) = Plan::build(&joints_json(), &hierarchy, &model, &limits).unwrap();
     let (b, _) = Plan::build(&csv, &hierarchy, &model, &limits).unwrap();
     for k in 0..=900 {
@@ -133,7 +137,7 @@ fn json_and_csv_examples_give_the_same_plan() {
 fn joint_names_reorder_the_columns() {
     let (hierarchy, model) = lwr();
     let limits = TrajectoryLimits::default();
-    let Upload::Joints(JointUpload { points, joint_names }) = joints_json() else { panic!() };
+    let Upload::Joints(JointUpload { points, joint_names, .. }) = joints_json() else { panic!() };
     let names = joint_names.unwrap();
     let order = [6, 0, 5, 1, 4, 2, 3];
     let permuted = Upload::Joints(JointUpload {
@@ -146,6 +150,7 @@ fn joint_names_reorder_the_columns() {
                 p
             })
             .collect(),
+        lines: None,
     });
     let (a, _) = Plan::build(&joints_json(), &hierarchy, &model, &limits).unwrap();
     let (b, _) = Plan::build(&permuted, &hierarchy, &model, &limits).unwrap();

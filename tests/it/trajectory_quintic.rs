@@ -310,6 +310,7 @@ fn planar_angles_take_the_short_way() {
             lwrd::trajectory::JointPoint { t: 0.0, q: q0.to_vec(), qd: None, qdd: None },
             lwrd::trajectory::JointPoint { t: 2.0, q: q1.to_vec(), qd: None, qdd: None },
         ],
+        lines: None,
     });
     let (plan, _) = Plan::build(&upload, &hierarchy, &model, &limits).unwrap();
     let mut previous = plan.at(0.0).x[o];
