@@ -2,6 +2,7 @@
 //! `--json` for scripts, and `watch`, a live view.
 
 use super::client::{Client, ClientError};
+use super::protocol::ErrorCode;
 use serde_json::{Value, json};
 use std::io::{IsTerminal, Write};
 use std::path::Path;
@@ -123,6 +124,48 @@ pub fn upload_params(path: &Path) -> Result<Value, String> {
     let doc: Value =
         serde_json::from_str(&text).map_err(|e| format!("{}: not JSON: {e}", path.display()))?;
     Ok(json!({"trajectory": doc}))
+}
+
+/// `e`, a refusal of the trajectory read from `path` ([`upload_params`]), naming the file: an
+/// `invalid_trajectory` message gets the file name after its trajectory code, in place of a
+/// CSV's `line N` (`joint_limit: line 4, column q5: …` becomes `joint_limit:
+/// config/x.csv:4: column q5: …`, as compilers and editors write a place in a file). Any other
+/// error is returned as it is.
+pub fn in_file(path: &Path, e: ClientError) -> ClientError {
+    match e {
+        ClientError::Rpc(mut rpc) if rpc.code == ErrorCode::InvalidTrajectory => {
+            rpc.message = file_message(path, &rpc.message);
+            ClientError::Rpc(rpc)
+        }
+        e => e,
+    }
+}
+
+/// `message` (`code: line N, …` or `code: …`) with the file named: `code: path:N: …` or
+/// `code: path: …`.
+fn file_message(path: &Path, message: &str) -> String {
+    let (code, rest) = match message.split_once(": ") {
+        Some((code, rest))
+            if !code.is_empty() && code.bytes().all(|b| b.is_ascii_lowercase() || b == b'_') =>
+        {
+            (Some(code), rest)
+        }
+        _ => (None, message),
+    };
+    let file = path.display();
+    let located = rest
+        .strip_prefix("line ")
+        .and_then(|r| {
+            let digits = r.bytes().take_while(u8::is_ascii_digit).count();
+            let (line, tail) = r.split_at(digits);
+            let tail = tail.strip_prefix(", ").or_else(|| tail.strip_prefix(": "))?;
+            (digits > 0).then(|| format!("{file}:{line}: {tail}"))
+        })
+        .unwrap_or_else(|| format!("{file}: {rest}"));
+    match code {
+        Some(code) => format!("{code}: {located}"),
+        None => located,
+    }
 }
 
 /// `lwrd ctl watch`: the status line, refreshed `rate_hz` times a second ([`LiveLine`]:
@@ -251,8 +294,33 @@ pub fn wait_until(
 
 #[cfg(test)]
 mod tests {
-    use super::{LiveLine, PLAIN_LINE_PERIOD};
+    use super::{LiveLine, PLAIN_LINE_PERIOD, file_message};
+    use std::path::Path;
     use std::time::{Duration, Instant};
+
+    #[test]
+    fn a_refusal_of_a_file_names_it_and_a_csv_line_as_an_editor_does() {
+        let file = Path::new("config/x.csv");
+        for (message, named) in [
+            (
+                "joint_limit: line 4, column q5: joint lwr_a3_joint at 3 rad",
+                "joint_limit: config/x.csv:4: column q5: joint lwr_a3_joint at 3 rad",
+            ),
+            (
+                "invalid_csv: line 12: 4 columns; expected 8",
+                "invalid_csv: config/x.csv:12: 4 columns; expected 8",
+            ),
+            (
+                "velocity_limit: between lines 3 and 4: joint lwr_a6_joint moves",
+                "velocity_limit: config/x.csv: between lines 3 and 4: joint lwr_a6_joint moves",
+            ),
+            ("no_waypoints: the CSV is empty", "no_waypoints: config/x.csv: the CSV is empty"),
+            ("line 2: no code", "config/x.csv:2: no code"),
+            ("lines of: nothing", "config/x.csv: lines of: nothing"),
+        ] {
+            assert_eq!(file_message(file, message), named);
+        }
+    }
 
     #[test]
     fn a_terminal_line_is_redrawn_and_a_plain_one_is_not() {

@@ -42,6 +42,16 @@ fn engage_and_disengage_wait_for_their_state() {
     assert!(!ok && err.contains("WrongState") && err.contains("Monitoring"), "{err}");
     let (ok, _, err) = ctl(&rig.path(), &["engage", "--wait", "--timeout", "1e308"]);
     assert!(!ok && err.contains("--timeout"), "{err}");
+    // A refused CSV file: the line and column of the cell (q3 beyond lwr_e1_joint's limit).
+    let bad = rig.dir.join("bad.csv");
+    std::fs::write(&bad, "t,q1,q2,q3,q4,q5,q6,q7\n0,-0.7,-0.554,9,1.45,-0.24,-1.1,0.4\n").unwrap();
+    let (ok, _, err) = ctl(&rig.path(), &["upload", bad.to_str().unwrap()]);
+    assert!(!ok && err.contains("joint_limit: "), "{err}");
+    // The daemon's `line 2, column q3`; `bad.csv:2: column q3` where lwrd ctl maps the
+    // refusal through ctl::in_file (src/app/ctl.rs).
+    assert!(err.contains("line 2, column q3") || err.contains("bad.csv:2: column q3"), "{err}");
+    assert!(err.contains("column q3: joint lwr_e1_joint at 9 rad"), "{err}");
+    assert!(err.contains("(at params.csv)"), "{err}");
 }
 
 #[test]

@@ -12,6 +12,7 @@ use rand::{RngExt, SeedableRng};
 use serde_json::{Value, json};
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::net::UnixStream;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 #[test]
@@ -46,6 +47,22 @@ fn every_method_over_the_wire() {
     assert_eq!((e, field.as_deref()), (ErrorCode::InvalidParams, Some("params")));
     let csv = c.call("upload", Some(file_params("config/trajectory-joints.csv"))).unwrap();
     assert!(csv["id"].as_u64().unwrap() > id);
+    // A refused CSV: the field is params.csv, the message names the cell as an editor counts
+    // (the file's sixth line: three comments and the header above), and lwrd ctl's
+    // in_file the file too.
+    let mut bad = file_params("config/trajectory-joints.csv");
+    bad["csv"] = json!(
+        bad["csv"].as_str().unwrap().replace("\n3.0,-0.4,-0.354,0.02,", "\n3.0,-0.4,-0.354,9,")
+    );
+    let (e, field, m) = code(c.call("upload", Some(bad.clone())).unwrap_err());
+    assert_eq!((e, field.as_deref()), (ErrorCode::InvalidTrajectory, Some("params.csv")), "{m}");
+    assert!(m.starts_with("joint_limit: line 6, column q3: joint lwr_e1_joint at 9 rad"), "{m}");
+    let named = lwrd::ipc::ctl::in_file(
+        Path::new("config/bad.csv"),
+        c.call("upload", Some(bad)).unwrap_err(),
+    );
+    let (_, _, m) = code(named);
+    assert!(m.starts_with("joint_limit: config/bad.csv:6: column q3: joint lwr_e1_joint"), "{m}");
 
     // Start: unknown id, bad blend, then the real one.
     let (e, field, _) = code(c.call("start", Some(json!({"id": 999}))).unwrap_err());
