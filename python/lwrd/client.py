@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Union
 
 from .errors import LwrdError
-from .trajectory import TrajectoryLike, plain, upload_params
+from .trajectory import TrajectoryLike, in_file, plain, upload_params
 
 #: The protocol version spoken.
 VERSION = 1
@@ -361,9 +361,17 @@ class Client:
         ``trajectory``: a JSON document (a mapping; NumPy arrays inside are fine), a file
         path (``.csv`` as CSV, else JSON), or a table of rows ``t, q1..q7[, qd1..qd7[,
         qdd1..qdd7]]`` [s, rad, rad/s, rad/s²] (lists, or a NumPy array); or ``csv``, the
-        CSV text. A refusal is ``invalid_trajectory`` with the ``field`` at fault.
+        CSV text. A refusal is ``invalid_trajectory`` with the ``field`` at fault
+        (``params.csv`` for CSV, whose message names the line and column: ``line 4, column
+        q5``); for a file, the message names it (``config/x.csv:4: column q5``).
         """
-        return self.call("upload", upload_params(trajectory, csv), timeout)
+        params = upload_params(trajectory, csv)
+        try:
+            return self.call("upload", params, timeout)
+        except LwrdError as e:
+            if e.code != "invalid_trajectory" or not isinstance(trajectory, (str, os.PathLike)):
+                raise
+            raise LwrdError(e.code, in_file(trajectory, e.message), e.field, e.status) from None
 
     def start(
         self, id: int, blend: float | None = None, timeout: float | None = None

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol, Union
@@ -27,14 +28,20 @@ class SupportsToList(Protocol):
     def tolist(self) -> Any: ...
 
 
+#: A file's path.
+PathLike = Union[str, "os.PathLike[str]"]
+
 #: A trajectory as :meth:`lwrd.Client.upload` takes it: a JSON document, a file, or rows.
 TrajectoryLike = Union[
     Mapping[str, Any], "os.PathLike[str]", str, Sequence[Sequence[float]], SupportsToList
 ]
 
 
-def plain(value: Any, path: str = "trajectory") -> Any:
+def plain(value: Any, path: str = "trajectory", first: int = 0) -> Any:
     """``value`` as plain JSON values: ``.tolist()`` applied, tuples as lists.
+
+    ``path`` names ``value`` in the errors, and array elements are counted from ``first``
+    (1 for a trajectory, whose indices the daemon counts from 1; 0 elsewhere).
 
     Raises:
         ValueError: a number that is not finite (JSON has none), naming where.
@@ -51,34 +58,54 @@ def plain(value: Any, path: str = "trajectory") -> Any:
             raise ValueError(f"{path}: {value} is not a finite number")
         return value
     if isinstance(value, Mapping):
-        return {str(k): plain(v, f"{path}.{k}") for k, v in value.items()}
+        return {str(k): plain(v, f"{path}.{k}", first) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [plain(v, f"{path}[{k}]") for k, v in enumerate(value)]
+        return [plain(v, f"{path}[{k}]", first) for k, v in enumerate(value, first)]
     raise TypeError(f"{path}: {type(value).__name__} is not a JSON value")
+
+
+def columns(width: int) -> list[str]:
+    """The names of a row's ``width`` columns, as a CSV header has them: ``t``, ``q1``..``q7``,
+    then ``qd1``.. and ``qdd1``.. as far as ``width`` goes."""
+    names = ["t"]
+    for prefix in ("q", "qd", "qdd"):
+        names += [f"{prefix}{k}" for k in range(1, JOINTS + 1)]
+    return names[:width]
 
 
 def rows_document(rows: Any) -> dict[str, Any]:
     """The joint-space document of a table of rows ``t, q1..q7[, qd1..qd7[, qdd1..qdd7]]``.
 
+    Rows count from 1 and columns go by their CSV names, as the daemon names a CSV's cells:
+    ``row 2, column q4``.
+
     Raises:
         ValueError: not a table of rows of 8, 15 or 22 numbers, all of one length (the row
-            and its length named), or a value that is not finite.
+            and its length named), or a value that is not finite (its row and column named).
     """
-    table = plain(rows, "rows")
-    if not isinstance(table, list) or not table:
+    table = rows.tolist() if hasattr(rows, "tolist") else rows
+    if not isinstance(table, (list, tuple)) or not table:
         raise ValueError("rows: give a non-empty table of rows t, q1..q7[, qd1..qd7[, qdd1..qdd7]]")
     widths = (1 + JOINTS, 1 + 2 * JOINTS, 1 + 3 * JOINTS)
     points: list[dict[str, Any]] = []
-    for k, row in enumerate(table):
+    width = 0
+    for k, given in enumerate(table, 1):
+        row = given.tolist() if hasattr(given, "tolist") else given
+        if isinstance(row, (list, tuple)):
+            row = [v.tolist() if hasattr(v, "tolist") else v for v in row]
         if not isinstance(row, list) or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in row
         ):
-            raise ValueError(f"rows[{k}]: a row is a list of numbers, not {row!r}")
-        if len(row) not in widths or len(row) != len(table[0]):
+            raise ValueError(f"row {k}: a row is a list of numbers, not {given!r}")
+        width = width or len(row)
+        if len(row) not in widths or len(row) != width:
             raise ValueError(
-                f"rows[{k}]: {len(row)} values; every row has {len(table[0])} "
-                f"(the first row's) of 8 (t, q), 15 (t, q, qd) or 22 (t, q, qd, qdd)"
+                f"row {k}: {len(row)} values; every row has {width} "
+                f"(row 1's) of 8 (t, q), 15 (t, q, qd) or 22 (t, q, qd, qdd)"
             )
+        for name, v in zip(columns(len(row)), row):
+            if not math.isfinite(v):
+                raise ValueError(f"row {k}, column {name}: {v} is not a finite number")
         point: dict[str, Any] = {"t": row[0], "q": row[1 : 1 + JOINTS]}
         if len(row) >= widths[1]:
             point["qd"] = row[1 + JOINTS : 1 + 2 * JOINTS]
@@ -117,5 +144,19 @@ def upload_params(trajectory: TrajectoryLike | None, csv: str | None) -> dict[st
         except json.JSONDecodeError as e:
             raise ValueError(f"{path}: not JSON: {e}") from None
     if isinstance(trajectory, Mapping):
-        return {"trajectory": plain(trajectory)}
+        return {"trajectory": plain(trajectory, "params.trajectory", first=1)}
     return {"trajectory": rows_document(trajectory)}
+
+
+def in_file(path: PathLike, message: str) -> str:
+    """A refusal's ``message`` naming the file the trajectory was read from, after its
+    trajectory code: a CSV's ``line N`` becomes ``path:N``, as compilers and editors write a
+    place in a file (``joint_limit: line 4, column q5: …`` becomes ``joint_limit:
+    config/x.csv:4: column q5: …``); any other message gets ``path:`` (``code: path: …``)."""
+    match = re.fullmatch(r"(?P<code>[a-z_]+: )?(?P<rest>.*)", message, re.DOTALL)
+    assert match is not None  # .* matches anything
+    code, rest = match["code"] or "", match["rest"]
+    line = re.fullmatch(r"line (?P<line>\d+)(?:, |: )(?P<tail>.*)", rest, re.DOTALL)
+    if line:
+        return f"{code}{os.fspath(path)}:{line['line']}: {line['tail']}"
+    return f"{code}{os.fspath(path)}: {rest}"

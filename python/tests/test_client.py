@@ -6,6 +6,7 @@ closed, and timeouts (against a socket that never answers, or answers late)."""
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import socket
 import tempfile
@@ -157,6 +158,9 @@ class Session(unittest.TestCase):
         with self.assertRaises(lwrd.LwrdError) as e:
             self.client.upload(csv="t,q1,q2,q3,q4,q5,q6,q7\n0.0,1,2,3\n")
         assert_error(self, e.exception, "invalid_trajectory", "params.csv")
+        self.assertTrue(
+            e.exception.message.startswith("invalid_csv: line 2: 4 columns"), str(e.exception)
+        )
         far = [list(r) for r in ROWS]
         far[1][3] = 10.0  # joint 3 far beyond its limit
         with self.assertRaises(lwrd.LwrdError) as e:
@@ -166,6 +170,47 @@ class Session(unittest.TestCase):
         with self.assertRaises(lwrd.LwrdError) as e:
             self.client.upload({"version": 1, "levels": []})
         self.assertEqual(e.exception.code, "invalid_trajectory", str(e.exception))
+
+    def test_a_refused_csv_names_the_line_and_column_and_a_file_names_itself(self) -> None:
+        # q3 (lwr_e1_joint) far beyond its limit on the file's third line.
+        far = "# beyond\nt,q1,q2,q3,q4,q5,q6,q7\n0.0,-0.7,-0.554,9,1.45,-0.24,-1.1,0.4\n"
+        with self.assertRaises(lwrd.LwrdError) as e:
+            self.client.upload(csv=far)
+        assert_error(self, e.exception, "invalid_trajectory", "params.csv")
+        self.assertTrue(
+            e.exception.message.startswith("joint_limit: line 3, column q3: joint lwr_e1_joint"),
+            str(e.exception),
+        )
+        with self.assertRaises(lwrd.LwrdError) as e:
+            self.client.upload(csv=far.replace("0.0,", "nan,"))
+        self.assertTrue(
+            e.exception.message.startswith("not_finite: line 3, column t = NaN"), str(e.exception)
+        )
+        # Read from a file (a Path or a str): the file and the line, as path:line.
+        path = Path(tempfile.mkdtemp(dir=self.rig.dir)) / "far.csv"
+        path.write_text(far)
+        for given in (path, str(path)):
+            with self.assertRaises(lwrd.LwrdError) as e:
+                self.client.upload(given)
+            assert_error(self, e.exception, "invalid_trajectory", "params.csv")
+            self.assertTrue(
+                e.exception.message.startswith(
+                    f"joint_limit: {path}:3: column q3: joint lwr_e1_joint at 9 rad"
+                ),
+                str(e.exception),
+            )
+            self.assertIn(f"{path}:3: column q3", str(e.exception))
+        # A JSON file: named, with the field as it is.
+        document = {"version": 1, "points": [{"t": 0.0, "q": [0.0, 0.0, 9.0, 0.0, 0.0, 0.0, 0.0]}]}
+        path = path.with_suffix(".json")
+        path.write_text(json.dumps(document))
+        with self.assertRaises(lwrd.LwrdError) as e:
+            self.client.upload(path)
+        assert_error(self, e.exception, "invalid_trajectory", "params.trajectory.points[1].q[3]")
+        self.assertTrue(
+            e.exception.message.startswith(f"joint_limit: {path}: points[1].q[3]"),
+            str(e.exception),
+        )
 
     def test_start_refusals(self) -> None:
         running(self.client)
@@ -326,10 +371,34 @@ class Session(unittest.TestCase):
             self.client.upload(ROWS, csv="t\n")
         with self.assertRaises(ValueError):
             self.client.upload()
-        with self.assertRaises(ValueError):
+        # Rows count from 1 and columns go by the CSV's names, as the daemon names a cell.
+        with self.assertRaises(ValueError) as v:
             self.client.upload([r[:5] for r in ROWS])
-        with self.assertRaises(ValueError):
+        self.assertTrue(str(v.exception).startswith("row 1: 5 values"), str(v.exception))
+        with self.assertRaises(ValueError) as v:
             self.client.upload([[0.0, math.nan, 0, 0, 0, 0, 0, 0]])
+        self.assertEqual(str(v.exception), "row 1, column q1: nan is not a finite number")
+        rows = [list(r) for r in ROWS]
+        rows[1][4] = math.inf
+        with self.assertRaises(ValueError) as v:
+            self.client.upload(ToList(rows))
+        self.assertEqual(str(v.exception), "row 2, column q4: inf is not a finite number")
+        rows = [list(r) for r in ROWS]
+        rows[2] = rows[2] + [0.0] * 7
+        with self.assertRaises(ValueError) as v:
+            self.client.upload(rows)
+        self.assertTrue(
+            str(v.exception).startswith("row 3: 15 values; every row has 8"), str(v.exception)
+        )
+        # A document's indices are the daemon's (params.trajectory.points[2].q[3]), from 1.
+        q = ROWS[1][1:]
+        q[3] = math.inf
+        document = {"version": 1, "points": [{"t": 0.0, "q": ROWS[0][1:]}, {"t": 1.0, "q": q}]}
+        with self.assertRaises(ValueError) as v:
+            self.client.upload(document)
+        self.assertEqual(
+            str(v.exception), "params.trajectory.points[2].q[4]: inf is not a finite number"
+        )
         with self.assertRaises(ValueError):
             self.client.status(timeout=0.0)
         with self.assertRaises(ValueError):
