@@ -116,7 +116,9 @@
 //!
 //! Every error is a [`TrajectoryError`] with a stable [`code`](TrajectoryError::code), the
 //! [`field`](TrajectoryError::field) at fault (`levels[2].waypoints[4].t`; level, waypoint and
-//! array indices 1-based, as users count) and a message with the values. Checked: the upload's
+//! array indices 1-based, as users count; for a CSV upload the cell as an editor shows it,
+//! `line 4, column q5`: the line counting every line of the text, the column by its header
+//! name) and a message with the values. Checked: the upload's
 //! size (`max_bytes`), `version`, the form, one entry per level, waypoint counts
 //! (`max_waypoints`), finite values, times (up to `max_duration`), approach times (up to
 //! `max_approach`), vector lengths (the
