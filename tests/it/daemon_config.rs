@@ -181,3 +181,33 @@ fn require_rt_refuses_to_start_without_the_robots_address() {
     let err = lwrd::daemon::Daemon::spawn(&config).unwrap_err().to_string();
     assert!(err.starts_with("fri.robot = ") && err.contains("rt.require_rt = true"), "{err}");
 }
+
+/// `fri.peer = "lockstep"`: refused where real time is required (the robot PC), naming the
+/// key; elsewhere the socket's receive timeout is the longest one, 1000 ms, whatever
+/// `fri.receive_timeout_ms` says, and the report says why. An unknown peer is a TOML error
+/// naming the value.
+#[test]
+fn a_lockstep_peer_is_judged_over_a_second_and_refused_on_the_robot_pc() {
+    let mut config = crate::common::shipped().daemon;
+    config.fri.bind = "127.0.0.1:0".parse().unwrap();
+    config.fri.robot = Some("127.0.0.1".parse().unwrap());
+    config.fri.peer = lwrd::rt::FriPeer::Lockstep;
+    config.rt.require_rt = true;
+    let err = lwrd::daemon::Daemon::spawn(&config).unwrap_err().to_string();
+    assert!(err.starts_with("fri.peer = \"lockstep\": ") && err.contains("require_rt"), "{err}");
+
+    config.rt.require_rt = false;
+    config.rt.lock_memory = false;
+    config.fri.receive_timeout_ms = 5;
+    let socket = lwrd::rt::FriSocket::bind(&config.fri).unwrap();
+    assert_eq!(socket.report().receive_timeout_ms, 1000);
+    assert!(socket.report().to_string().contains("1000 ms (a lockstep simulated KRC)"));
+    config.fri.peer = lwrd::rt::FriPeer::Krc;
+    let socket = lwrd::rt::FriSocket::bind(&config.fri).unwrap();
+    assert_eq!(socket.report().receive_timeout_ms, 5);
+
+    let file = repo_path("config/lwrd.toml");
+    let sets = ["fri.peer = \"paced\"".to_owned()];
+    let err = lwrd::app::config::Config::load(&file, &sets).map(|_| ()).unwrap_err().to_string();
+    assert!(err.contains("paced") && err.contains("krc") && err.contains("lockstep"), "{err}");
+}

@@ -145,3 +145,20 @@ fn ready_watchdog_and_sigterm_stop() {
     assert_eq!(summary.krc.checks, [0; 10], "{summary:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `--realtime` and `--lockstep` choose the simulated KRC's clock: without `--sim` they are
+/// refused before anything starts, and together they are refused by the parser.
+#[test]
+fn the_clock_flags_need_the_simulated_krc_and_exclude_each_other() {
+    let lwrd =
+        |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_lwrd")).args(args).output().unwrap();
+    for flag in ["--realtime", "--lockstep"] {
+        let out = lwrd(&["run", flag]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{flag}: {err}");
+        assert!(err.contains("choose the simulated KRC's clock: they need --sim"), "{err}");
+    }
+    let out = lwrd(&["run", "--sim", "--realtime", "--lockstep"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("cannot be used with"), "{err}");
+}

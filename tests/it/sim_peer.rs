@@ -267,8 +267,22 @@ fn flag_change_and_mirroring_checks_fire_over_udp() {
 
 /// A run with noise and every fault at once.
 fn faulty_run(seed: u64) -> (Summary, Recording) {
+    faulty_run_with(seed, faulty_script(), |_| {})
+}
+
+/// The remote of [`faulty_run`]: it requests the start and turns A1 in CMD.
+fn faulty_script() -> Script {
     let mut script = Script { request: 10, ..Script::new() };
     script.add[0] = 0.3; // N·m on A1 in CMD: the arm turns
+    script
+}
+
+/// [`faulty_run`] with `script`, and `edit` applied last.
+fn faulty_run_with(
+    seed: u64,
+    script: Script,
+    edit: impl FnOnce(&mut SimConfig),
+) -> (Summary, Recording) {
     run(1500, script, no_director(), |c| {
         c.peer.seed = seed;
         c.krc.handshake.start_quality = lwrd::sim::krc::QualityLevel::Bad;
@@ -291,6 +305,7 @@ fn faulty_run(seed: u64) -> (Summary, Recording) {
         d.duplicate = 0.01;
         d.corrupt = 0.005;
         d.corrupt_range = Some([4, 8]);
+        edit(c);
     })
 }
 
@@ -315,6 +330,22 @@ fn lockstep_is_deterministic() {
     assert_eq!(a.q, b.q);
     assert!(rec_a.bytes() != rec_c.bytes(), "another seed, other bytes");
     assert_ne!(a.digest, c.digest);
+}
+
+/// Paced lockstep is lockstep at real-time pace: the same faulty run sends the same bytes
+/// (its digest and the remote's recording equal lockstep's), and its 1500 cycles of 1 ms
+/// take at least 1.5 s of wall clock.
+#[test]
+fn paced_is_lockstep_at_real_time_pace() {
+    let _serial = serial();
+    let (a, rec_a) = faulty_run(5);
+    let (paced, rec_paced) = faulty_run_with(5, faulty_script(), |c| c.peer.clock = Clock::Paced);
+    assert!(rec_a.bytes() == rec_paced.bytes(), "paced sends lockstep's bytes");
+    assert_eq!(a.digest, paced.digest);
+    assert_eq!(a.krc, paced.krc);
+    assert_eq!(paced.cycles, 1500);
+    let wall = paced.wall_time;
+    assert!(wall >= 1.499, "1500 cycles of 1 ms paced took {wall:.3} s of wall clock");
 }
 
 #[test]
