@@ -174,7 +174,9 @@ pub fn ctl(args: CtlArgs) -> Result<()> {
         }
         CtlAction::Upload { file, start, blend, timeout } => {
             let timeout = wait_timeout(timeout)?;
-            let result = client.call("upload", Some(ctl::upload_params(&file)?))?;
+            let result = client
+                .call("upload", Some(ctl::upload_params(&file)?))
+                .map_err(|e| ctl::in_file(&file, e))?;
             if args.json {
                 println!("{result}");
             } else {

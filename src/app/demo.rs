@@ -195,7 +195,9 @@ fn drive(socket: &Path, trajectory: &Path, duration: f64) -> Result<()> {
     if let Some(fault) = fault(&engaged) {
         return Err(fault.into());
     }
-    let uploaded = client.call("upload", Some(ctl::upload_params(trajectory)?))?;
+    let uploaded = client
+        .call("upload", Some(ctl::upload_params(trajectory)?))
+        .map_err(|e| ctl::in_file(trajectory, e))?;
     let id = uploaded["id"].as_u64().ok_or("upload returned no id")?;
     let length = uploaded["summary"]["duration"].as_f64().unwrap_or(duration);
     println!("\nuploaded {} as trajectory {id}: {:.1} s", trajectory.display(), length);

@@ -47,9 +47,8 @@ fn engage_and_disengage_wait_for_their_state() {
     std::fs::write(&bad, "t,q1,q2,q3,q4,q5,q6,q7\n0,-0.7,-0.554,9,1.45,-0.24,-1.1,0.4\n").unwrap();
     let (ok, _, err) = ctl(&rig.path(), &["upload", bad.to_str().unwrap()]);
     assert!(!ok && err.contains("joint_limit: "), "{err}");
-    // The daemon's `line 2, column q3`; `bad.csv:2: column q3` where lwrd ctl maps the
-    // refusal through ctl::in_file (src/app/ctl.rs).
-    assert!(err.contains("line 2, column q3") || err.contains("bad.csv:2: column q3"), "{err}");
+    // The daemon's `line 2, column q3`, with the file named as editors do: `bad.csv:2:`.
+    assert!(err.contains(&format!("{}:2: column q3", bad.display())), "{err}");
     assert!(err.contains("column q3: joint lwr_e1_joint at 9 rad"), "{err}");
     assert!(err.contains("(at params.csv)"), "{err}");
 }
