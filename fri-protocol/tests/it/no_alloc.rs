@@ -1,9 +1,9 @@
 //! Decode, encode, `check_finite`, the sequence helpers and error formatting allocate
 //! nothing.
 //!
-//! `assert_no_alloc`'s global allocator counts the (de)allocations made on the test's own
-//! thread inside `assert_no_alloc(…)`, so the test harness's threads cannot disturb the
-//! count. This binary holds a single test.
+//! `assert_no_alloc`'s global allocator (the test binary's, in `main.rs`) counts the
+//! (de)allocations made on the test's own thread inside `assert_no_alloc(…)`, so the test
+//! harness's threads, and the other tests of the binary, cannot disturb the count.
 
 use std::fmt::Write as _;
 use std::hint::black_box;
@@ -13,10 +13,7 @@ use fri_protocol::{
     SeqTracker, seq_diff,
 };
 
-use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, violation_count};
-
-#[global_allocator]
-static GLOBAL: AllocDisabler = AllocDisabler;
+use assert_no_alloc::{assert_no_alloc, reset_violation_count, violation_count};
 
 /// Runs `f` with the allocator armed on this thread and returns the number of
 /// (de)allocations it made.
