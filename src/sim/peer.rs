@@ -127,6 +127,9 @@ fn bad(key: &str, value: impl std::fmt::Display, reason: &str) -> PeerError {
     }
 }
 
+/// How often a lockstep wait for an answer looks at the stop flag.
+const STOP_POLL: Duration = Duration::from_millis(20);
+
 /// Longest `peer.timeout_ms` accepted \[ms\]: a minute of wall clock without an answer.
 pub const MAX_TIMEOUT_MS: u32 = 60_000;
 
@@ -1159,7 +1162,9 @@ impl Peer {
                 }
             }
             let wait_until = Instant::now() + timeout;
-            while !expected.is_empty() {
+            // A stop ends the wait: a remote that has gone (the daemon shut down first) is
+            // not waited for the whole timeout.
+            while !expected.is_empty() && !stop.load(Ordering::Relaxed) {
                 let left = wait_until.saturating_duration_since(Instant::now());
                 if left.is_zero() {
                     self.summary.timeouts += 1;
@@ -1170,7 +1175,7 @@ impl Peer {
                     }
                     break;
                 }
-                let Some(n) = self.recv(&mut buf, left)? else { continue };
+                let Some(n) = self.recv(&mut buf, left.min(STOP_POLL))? else { continue };
                 let bytes = &buf[..n];
                 let refl = refl_of(bytes);
                 match expected.iter().position(|(seq, _)| Some(*seq) == refl) {
