@@ -40,7 +40,7 @@ class LwrdError(Exception):
     Attributes:
         code: one of :data:`DAEMON_CODES` (the daemon's answer) or :data:`CLIENT_CODES`.
         message: what was wrong, with the values.
-        field: the path of the value at fault (``params.levels[0].stiffness``), or None.
+        field: the path of the value at fault (``params.levels[1].stiffness``), or None.
         status: for a wait that failed, the last status the daemon reported; else None.
     """
 

@@ -37,11 +37,11 @@ TrajectoryLike = Union[
 ]
 
 
-def plain(value: Any, path: str = "trajectory", first: int = 0) -> Any:
+def plain(value: Any, path: str = "trajectory") -> Any:
     """``value`` as plain JSON values: ``.tolist()`` applied, tuples as lists.
 
-    ``path`` names ``value`` in the errors, and array elements are counted from ``first``
-    (1 for a trajectory, whose indices the daemon counts from 1; 0 elsewhere).
+    ``path`` names ``value`` in the errors, and array elements are counted from 1, as the
+    daemon counts them in every ``field``.
 
     Raises:
         ValueError: a number that is not finite (JSON has none), naming where.
@@ -58,9 +58,9 @@ def plain(value: Any, path: str = "trajectory", first: int = 0) -> Any:
             raise ValueError(f"{path}: {value} is not a finite number")
         return value
     if isinstance(value, Mapping):
-        return {str(k): plain(v, f"{path}.{k}", first) for k, v in value.items()}
+        return {str(k): plain(v, f"{path}.{k}") for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [plain(v, f"{path}[{k}]", first) for k, v in enumerate(value, first)]
+        return [plain(v, f"{path}[{k}]") for k, v in enumerate(value, 1)]
     raise TypeError(f"{path}: {type(value).__name__} is not a JSON value")
 
 
@@ -144,7 +144,7 @@ def upload_params(trajectory: TrajectoryLike | None, csv: str | None) -> dict[st
         except json.JSONDecodeError as e:
             raise ValueError(f"{path}: not JSON: {e}") from None
     if isinstance(trajectory, Mapping):
-        return {"trajectory": plain(trajectory, "params.trajectory", first=1)}
+        return {"trajectory": plain(trajectory, "params.trajectory")}
     return {"trajectory": rows_document(trajectory)}
 
 

@@ -255,7 +255,7 @@ class Session(unittest.TestCase):
         self.client.set_gains([{"level": 1, "stiffness": 1500.0, "damping_ratio": 0.7}])
         with self.assertRaises(lwrd.LwrdError) as e:
             self.client.set_gains([{"level": 1, "stiffness": -1.0}])
-        assert_error(self, e.exception, "invalid_gains", "params.levels[0].stiffness")
+        assert_error(self, e.exception, "invalid_gains", "params.levels[1].stiffness")
         with self.assertRaises(lwrd.LwrdError) as e:
             self.client.set_gains([{"level": 1, "stiffness": 1500.0}], ramp=1e9)
         assert_error(self, e.exception, "invalid_gains", "params.ramp")

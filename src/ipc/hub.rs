@@ -831,7 +831,7 @@ impl State_ {
                     };
                     RpcError::at(
                         ErrorCode::InvalidGains,
-                        format!("params.levels[{k}].{key}"),
+                        format!("params.levels[{}].{key}", k + 1),
                         e.to_string(),
                     )
                 })?;

@@ -221,7 +221,7 @@ fn margin_error(e: &ControlError, named: &[usize]) -> RpcError {
     let at = named
         .iter()
         .position(|&l| l == level)
-        .map_or("params.levels".to_owned(), |k| format!("params.levels[{k}]"));
+        .map_or("params.levels".to_owned(), |k| format!("params.levels[{}]", k + 1));
     RpcError::at(ErrorCode::InvalidGains, at, e.to_string())
 }
 

@@ -162,20 +162,20 @@ fn set_gains_refuses_gains_out_of_their_bounds() {
     })
     .unwrap();
     let (field, m) = refused(&mut c, json!({"levels": [{"level": 1, "stiffness": 1e308}]}));
-    assert_eq!(field.as_deref(), Some("params.levels[0].stiffness"), "{m}");
+    assert_eq!(field.as_deref(), Some("params.levels[1].stiffness"), "{m}");
     assert!(m.contains("1e308") && m.contains("(0, 5000]"), "{m}");
     let (field, m) =
         refused(&mut c, json!({"levels": [{"level": 2, "stiffness": [100.0, 100.0, 3001.0]}]}));
-    assert_eq!(field.as_deref(), Some("params.levels[0].stiffness"), "{m}");
+    assert_eq!(field.as_deref(), Some("params.levels[1].stiffness"), "{m}");
     assert!(m.contains("3001") && m.contains("(0, 3000]"), "{m}");
     let (field, m) = refused(&mut c, json!({"levels": [{"level": 1, "damping_ratio": 0.01}]}));
-    assert_eq!(field.as_deref(), Some("params.levels[0].damping_ratio"), "{m}");
+    assert_eq!(field.as_deref(), Some("params.levels[1].damping_ratio"), "{m}");
     assert!(m.contains("0.01") && m.contains("[0.1, 2]"), "{m}");
     // Within the bounds of the file but not stable at 1 ms with the margin.
     let fast =
         json!({"levels": [{"level": 1}, {"level": 2, "stiffness": 3000.0, "damping_ratio": 2.0}]});
     let (field, m) = refused(&mut c, fast);
-    assert_eq!(field.as_deref(), Some("params.levels[1]"), "{m}");
+    assert_eq!(field.as_deref(), Some("params.levels[2]"), "{m}");
     assert!(m.contains("level 2 (tcp orientation): gain margin") && m.contains("ω_n T"), "{m}");
     // Nothing changed; a good change is answered with its check.
     let status = c.call("status", None).unwrap();

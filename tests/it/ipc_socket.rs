@@ -82,7 +82,7 @@ fn every_method_over_the_wire() {
     let bad = json!({"levels": [{"level": 1, "stiffness": [1.0, 2.0]}]});
     let (e, field, m) = code(c.call("set_gains", Some(bad)).unwrap_err());
     assert_eq!(e, ErrorCode::InvalidGains, "{m}");
-    assert_eq!(field.as_deref(), Some("params.levels[0].stiffness"));
+    assert_eq!(field.as_deref(), Some("params.levels[1].stiffness"));
     let bad = json!({"levels": [{"level": 3, "damping_ratio": 0.7}]});
     let (e, _, m) = code(c.call("set_gains", Some(bad)).unwrap_err());
     assert!(e == ErrorCode::InvalidGains && m.contains("constant damping"), "{m}");
