@@ -187,14 +187,19 @@ mod tests {
         let mut k = 0;
         let wait = |at: Instant| {
             k += 1;
-            let stall = if k == 10 { 5000 } else { 20 };
+            let stall = match k {
+                10 => 5000,
+                20 => 400, // under half a period: on time
+                30 => 600, // over half a period: late
+                _ => 20,
+            };
             clock.set(at + Duration::from_micros(stall));
         };
         let probe = grid(Duration::from_millis(1), 100, || clock.get(), wait);
-        assert_eq!(probe.late, 1, "{probe}");
+        assert_eq!(probe.late, 2, "{probe}");
         assert!(!probe.keeps_time());
         assert!((probe.max_us - 5000.0).abs() < 1.0, "{probe}");
-        assert!((probe.p50_us - 20.0).abs() < 1.0 && (probe.p99_us - 20.0).abs() < 1.0, "{probe}");
+        assert!((probe.p50_us - 20.0).abs() < 1.0 && (probe.p99_us - 600.0).abs() < 1.0, "{probe}");
     }
 
     /// The real probe: one lateness for every wake-up, ordered p50 ≤ p99 ≤ max.
