@@ -197,13 +197,7 @@ fn krc_leaving_command_mode_and_missing_packets_fault() {
 /// Engages a session against the scripted KRC and runs it until Running.
 fn running(mut s: Session) -> (Session, Krc) {
     let mut krc = Krc::new();
-    s.on_measurement(&krc.msr(), None);
-    s.request(Request::Start);
-    krc.state = FriState::Command;
-    for _ in 0..700 {
-        s.on_measurement(&krc.msr(), None);
-    }
-    assert_eq!(s.state(), State::Running, "{:?}", s.fault());
+    engage_with(&mut s, &mut krc);
     (s, krc)
 }
 
@@ -368,4 +362,320 @@ fn rehearsing_the_law_between_measurements_changes_no_answer() {
     }
     assert!(rehearsals_with_law > 2000, "the law was rehearsed {rehearsals_with_law} times");
     assert_eq!(rehearsed.state(), State::Monitoring, "{:?}", rehearsed.fault());
+}
+
+/// Engages `s` against `krc` (from monitor mode) and runs it until Running.
+fn engage_with(s: &mut Session, krc: &mut Krc) {
+    s.on_measurement(&krc.msr(), None);
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    for _ in 0..700 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert_eq!(s.state(), State::Running, "{:?}", s.fault());
+}
+
+/// Asserts a braking answer: joint damping only, `τ = −D q̇` with the session's estimate.
+fn assert_damping_only(s: &Session, cmd: &fri_protocol::CmdDatagram, what: &str) {
+    for k in 0..7 {
+        let damping = -5.0 * s.dq()[k];
+        let sent = f64::from(cmd.command.add_jnt_trq[k]);
+        assert!((sent - damping).abs() < 1e-4, "{what}: joint {k} sent {sent} vs −D q̇ {damping}");
+    }
+}
+
+#[test]
+fn a_non_finite_torque_faults_and_is_never_sent() {
+    // Gains the session trusts (the sender validates them): an infinite stiffness makes the
+    // law's torque NaN (∞ · 0 in the ramp's first step).
+    let (mut s, mut krc) = running(session());
+    let mut gains = s.controller().hierarchy().gains();
+    gains.stiffness = [f64::INFINITY; 7];
+    s.ramp_gains(gains, 0.01);
+    let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+    assert!(matches!(s.fault(), Some(Fault::NonFiniteTorque { joint: 0 })), "{:?}", s.fault());
+    assert_eq!(s.state(), State::Braking);
+    assert!(cmd.check_finite().is_ok(), "a non-finite torque went on the wire: {cmd:?}");
+    assert!(
+        cmd.command.add_jnt_trq.iter().all(|t| t.abs() <= 30.0),
+        "the replacement is zero, rate-limited from the last torque: {:?}",
+        cmd.command.add_jnt_trq
+    );
+    // Braking from the next cycle: damping only, once the rate limit let the torque there.
+    krc.q[2] += 1e-4;
+    for cycle in 0..100 {
+        krc.q[2] += 1e-5;
+        let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+        assert!(cmd.check_finite().is_ok());
+        if cycle >= 5 {
+            assert_damping_only(&s, &cmd, "braking after a NaN torque");
+        }
+    }
+    assert_eq!(s.state(), State::Braking);
+}
+
+#[test]
+fn a_fault_while_teaching_ends_it_brakes_and_the_next_engage_is_at_full_stiffness() {
+    let (mut s, mut krc) = running(session());
+    s.teach(true, 0.1);
+    for _ in 0..200 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert!(s.teaching());
+    assert_eq!(s.controller().stiffness_scale(), 0.0, "taught: no stiffness");
+    // The hand moves the arm too fast: the velocity guard.
+    krc.q[5] += 0.01;
+    let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+    assert!(matches!(s.fault(), Some(Fault::VelocityLimit { joint: 5, .. })), "{:?}", s.fault());
+    assert_eq!(s.state(), State::Braking);
+    assert!(!s.teaching(), "the fault ended the teaching");
+    assert_eq!(cmd.krl.int_data[15], krl::START, "braking keeps the KRC in CMD");
+    for cycle in 0..700 {
+        krc.q[5] += 1e-5;
+        let in_cmd = krc.state == FriState::Command;
+        let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+        if cycle >= 5 && in_cmd {
+            assert_damping_only(&s, &cmd, "braking a taught arm");
+        }
+        if cmd.krl.int_data[15] == krl::STOP {
+            krc.state = FriState::Monitor;
+        }
+    }
+    assert_eq!(s.state(), State::Faulted);
+    s.request(Request::Recover);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.state(), State::Monitoring);
+    // The next engage, beside a session that never taught, at the same pose: the same
+    // stiffness, so the same torque for the same displacement.
+    let mut fresh = session();
+    let mut twin = Krc { q: krc.q, ..Krc::new() };
+    engage_with(&mut s, &mut krc);
+    engage_with(&mut fresh, &mut twin);
+    assert_eq!(s.controller().stiffness_scale(), 1.0, "engaged at full stiffness");
+    assert!(!s.teaching());
+    for _ in 0..20 {
+        krc.q[1] += 1e-4;
+        twin.q[1] += 1e-4;
+        let (a, b) = (s.on_measurement(&krc.msr(), None), fresh.on_measurement(&twin.msr(), None));
+        let (a, b) = (a.unwrap().command.add_jnt_trq, b.unwrap().command.add_jnt_trq);
+        for k in 0..7 {
+            assert!(
+                (a[k] - b[k]).abs() < 1e-3,
+                "joint {k}: {} after teaching vs {} fresh",
+                a[k],
+                b[k]
+            );
+        }
+    }
+}
+
+#[test]
+fn the_position_guard_trips_at_the_lower_limit_too_and_not_before_the_margin() {
+    // Joint 4's limits are ±120°; the margin 0.05 rad.
+    let limit = -(120f32.to_radians());
+    // One step of 2.4 rad in 1 ms is far past the velocity limit: only this cycle's position
+    // is judged before it (joint by joint, position first).
+    let (mut s, mut krc) =
+        running(session_with(|c| c.velocity_limit = nalgebra::SVector::from_element(1e6)));
+    krc.q[3] = limit + 0.05 + 1e-3;
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.fault(), None, "outside the margin: no fault");
+    krc.q[3] = limit + 0.05 - 1e-3;
+    s.on_measurement(&krc.msr(), None);
+    let Some(Fault::PositionLimit { joint: 3, q, limit: l }) = s.fault() else {
+        panic!("{:?}", s.fault())
+    };
+    assert!((l - f64::from(limit)).abs() < 1e-6, "the lower limit is named: {l}");
+    assert!((q - f64::from(krc.q[3])).abs() < 1e-9, "{q}");
+    // And the upper one, likewise just inside and just past the margin.
+    let (mut s, mut krc) =
+        running(session_with(|c| c.velocity_limit = nalgebra::SVector::from_element(1e6)));
+    krc.q[3] = -limit - 0.05 - 1e-3;
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.fault(), None);
+    krc.q[3] = -limit - 0.05 + 1e-3;
+    s.on_measurement(&krc.msr(), None);
+    assert!(
+        matches!(s.fault(), Some(Fault::PositionLimit { joint: 3, limit, .. }) if limit > 2.0),
+        "{:?}",
+        s.fault()
+    );
+}
+
+#[test]
+fn the_velocity_guard_trips_just_past_its_limit_and_not_at_it() {
+    let limit = 1.0; // rad/s on every joint: 1 mrad per cycle
+    let (mut s, mut krc) =
+        running(session_with(|c| c.velocity_limit = nalgebra::SVector::from_element(limit)));
+    krc.q[2] += 0.95e-3;
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.fault(), None, "0.95 rad/s under a 1 rad/s limit");
+    krc.q[2] -= 1.05e-3;
+    s.on_measurement(&krc.msr(), None);
+    let Some(Fault::VelocityLimit { joint: 2, dq, limit: l }) = s.fault() else {
+        panic!("{:?}", s.fault())
+    };
+    assert!(dq < -1.0 && l == limit, "the velocity, signed, and the limit: {dq} {l}");
+}
+
+#[test]
+fn the_task_error_bound_holds_on_every_level() {
+    // Level 2 (TCP orientation): the wrist turned 0.03 rad against a 0.02 rad bound; level
+    // 3 (joint 1): joint 1 turned 0.03 rad against a 0.02 rad bound. The other levels
+    // unbounded.
+    for (level, joint) in [(2, 6), (3, 0)] {
+        let (mut s, mut krc) = running(session_with(|c| {
+            c.task_error_bound = [f64::INFINITY; 7];
+            c.task_error_bound[level - 1] = 0.02;
+        }));
+        for _ in 0..15 {
+            krc.q[joint] += 0.001;
+            s.on_measurement(&krc.msr(), None);
+        }
+        assert_eq!(s.fault(), None, "level {level}: 0.015 rad is within the bound");
+        for _ in 0..15 {
+            krc.q[joint] += 0.001;
+            s.on_measurement(&krc.msr(), None);
+        }
+        let Some(Fault::TaskError { level: l, error, bound }) = s.fault() else {
+            panic!("level {level}: {:?}", s.fault())
+        };
+        assert_eq!((l, bound), (level, 0.02));
+        assert!(error > 0.02 && error < 0.022, "level {level}: the error as it crossed: {error}");
+    }
+}
+
+#[test]
+fn a_gap_of_max_missed_is_bridged_and_one_more_faults() {
+    let (mut s, mut krc) = running(session());
+    krc.seq = krc.seq.wrapping_add(3);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.fault(), None, "3 missing (max_missed 3) are bridged");
+    assert_eq!((s.counters().missed, s.last_gap()), (3, 3));
+    s.on_measurement(&krc.msr(), None);
+    krc.seq = krc.seq.wrapping_add(4);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.fault(), Some(Fault::MissedPackets { missed: 4, allowed: 3 }));
+    assert_eq!(s.state(), State::Braking);
+    assert_eq!(s.counters().missed, 7);
+}
+
+#[test]
+fn the_krc_leaving_cmd_while_running_or_stopping_faults_with_its_krl_code() {
+    for (stopping, code) in [(false, 1), (false, 8), (true, 1), (true, 8)] {
+        let (mut s, mut krc) = running(session());
+        if stopping {
+            s.request(Request::Stop);
+            for _ in 0..100 {
+                s.on_measurement(&krc.msr(), None);
+            }
+            assert_eq!(s.state(), State::Stopping);
+        }
+        // The KRL program's own check (1: quality unacceptable, 8: strategy refused) sends
+        // the KRC to MON and reports its code.
+        krc.state = FriState::Monitor;
+        let mut msr = krc.msr();
+        msr.krl.int_data[14] = code;
+        let cmd = s.on_measurement(&msr, None).unwrap();
+        let fault = s.fault().expect("a fault");
+        assert_eq!(
+            fault,
+            Fault::KrcLeftCommand { state: FriState::Monitor, power: 0x7F, code },
+            "stopping {stopping}"
+        );
+        assert!(fault.to_string().contains(&format!("KRL error code {code}")), "{fault}");
+        assert_eq!(cmd.command.add_jnt_trq, [0.0; 7], "no torque outside CMD");
+        assert_eq!(cmd.command.jnt_pos, msr.data.mirror_jnt_pos(), "mirrored in MON");
+        s.on_measurement(&krc.msr(), None);
+        assert_eq!(s.state(), State::Faulted, "nothing to brake with in MON");
+    }
+}
+
+#[test]
+fn a_krc_that_ignores_fri_stop_is_braked_until_it_leaves_cmd() {
+    let (mut s, mut krc) = running(session());
+    krc.quality = Quality::Bad;
+    s.on_measurement(&krc.msr(), None);
+    krc.quality = Quality::Perfect;
+    assert_eq!(s.state(), State::Braking);
+    let start = s.time();
+    // 3 s of a KRC that stays in CMD although friStop is asked for after brake_time (0.5 s).
+    for cycle in 0..3000 {
+        krc.q[2] += 1e-5; // 10 mrad/s: the damping shows
+        let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+        let elapsed = s.time() - start;
+        let expected = if elapsed < 0.5 { krl::START } else { krl::STOP };
+        assert_eq!(cmd.krl.int_data[15], expected, "at {elapsed} s of braking");
+        assert_eq!(s.state(), State::Braking, "cycle {cycle}: braking while the KRC is in CMD");
+        if cycle >= 5 {
+            assert_damping_only(&s, &cmd, "a KRC ignoring friStop");
+        }
+    }
+    krc.state = FriState::Monitor;
+    let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+    assert_eq!(s.state(), State::Faulted);
+    assert_eq!(cmd.command.add_jnt_trq, [0.0; 7]);
+}
+
+#[test]
+fn a_daemon_that_starts_while_the_krc_is_in_cmd_sends_no_torque_and_asks_for_fri_stop() {
+    // A restart (Restart=on-failure) while the KRC's program is still in CMD.
+    let (mut s, mut krc) = (session(), Krc::new());
+    krc.state = FriState::Command;
+    for _ in 0..200 {
+        let msr = krc.msr();
+        let cmd = s.on_measurement(&msr, None).unwrap();
+        assert_eq!(s.state(), State::Monitoring);
+        assert_eq!(cmd.command.add_jnt_trq, [0.0; 7], "no torque before an engage");
+        assert_eq!(cmd.command.jnt_pos, msr.data.mirror_jnt_pos(), "mirrored");
+        assert_eq!(cmd.krl.int_data[15], krl::STOP, "friStop asked for");
+    }
+    assert_eq!(s.fault(), None);
+    // An engage then starts from the pose, blended in from zero.
+    s.request(Request::Start);
+    let first = s.on_measurement(&krc.msr(), None).unwrap();
+    assert_eq!(s.state(), State::Engaging);
+    let sum: f32 = first.command.add_jnt_trq.iter().map(|t| t.abs()).sum();
+    assert!(sum < 1.0, "blended in from zero: {:?}", first.command.add_jnt_trq);
+}
+
+#[test]
+fn the_sequence_counter_wraps_while_commanding_without_a_fault() {
+    // Engaged at 65 201; the counter wraps 65 535 → 0 while running.
+    let mut s = session();
+    let mut krc = Krc { seq: 64_500, ..Krc::new() };
+    engage_with(&mut s, &mut krc);
+    let before = s.counters();
+    let mut wrapped = false;
+    for _ in 0..1000 {
+        let t = s.time();
+        let msr = krc.msr();
+        let cmd = s.on_measurement(&msr, None).unwrap();
+        assert_eq!(cmd.header.refl_seq_count, msr.header.send_seq_count);
+        assert!((s.time() - t - 1e-3).abs() < 1e-9, "one period on at seq {}", krc.seq);
+        wrapped |= krc.seq == 0;
+    }
+    assert!(wrapped);
+    let after = s.counters();
+    assert_eq!(s.state(), State::Running, "{:?}", s.fault());
+    assert_eq!((after.resynced, after.sessions, after.missed), (0, 1, 0));
+    assert_eq!(after.cycles - before.cycles, 1000);
+    // A gap across the wrap: 65 534 → 1 skips 65 535 and 0, two missed, no restart.
+    let mut s = session();
+    let mut krc = Krc { seq: 64_500, ..Krc::new() };
+    engage_with(&mut s, &mut krc);
+    while krc.seq != 65_534 {
+        s.on_measurement(&krc.msr(), None).unwrap();
+    }
+    let t = s.time();
+    krc.seq = 0;
+    s.on_measurement(&krc.msr(), None).unwrap();
+    assert_eq!(s.last_gap(), 2);
+    assert!((s.time() - t - 3e-3).abs() < 1e-9, "three periods on");
+    for _ in 0..100 {
+        s.on_measurement(&krc.msr(), None).unwrap();
+    }
+    assert_eq!(s.state(), State::Running, "{:?}", s.fault());
+    let c = s.counters();
+    assert_eq!((c.resynced, c.sessions, c.missed), (0, 1, 2));
 }
