@@ -56,7 +56,7 @@ fn check<const N: usize>(hierarchy: &str, expected: &[[f64; N]]) {
         for t in &got {
             println!("    {t:?},");
         }
-        return;
+        panic!("LWRD_PRINT_TORQUES is set: printed the table above, compared nothing");
     }
     assert_eq!(got.len(), expected.len(), "{hierarchy}: cases");
     for (case, (g, e)) in got.iter().zip(expected).enumerate() {

@@ -2,7 +2,8 @@
 //! status snapshot, cycle record, fault evidence, and the datagrams of a second sender
 //! dropped — allocates nothing over 10 000 steady cycles against the simulated KRC over
 //! loopback UDP, tracking experiment #1's motion, then taught by hand (the stiffness ramped
-//! out and back in).
+//! out and back in), then through a fault: braking, the evidence, `friStop`, `Faulted`,
+//! `recover` and monitor mode.
 //!
 //! The test binary's allocator ([`crate::common::alloc`]) counts the allocations of the
 //! loop's thread only (a thread-local mark set before the loop starts), once a flag is
@@ -11,7 +12,7 @@
 use crate::common::alloc::{ALLOCATIONS, COUNTING, mark_loop_thread};
 use crate::common::repo_path;
 use crate::common::udp::{LONG, SimKrc, daemon_config};
-use lwrd::daemon::{CycleRecord, LoopCommand, ScheduledPlan, Status};
+use lwrd::daemon::{CycleRecord, Fault, LoopCommand, Request, ScheduledPlan, State, Status};
 use lwrd::rt::{FriSocket, HostEnd};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -49,6 +50,7 @@ fn ten_thousand_cycles_of_the_loop_allocate_nothing() {
     let mut config = daemon_config(|_| {});
     config.safety.task_error_bound = vec![0.1, 0.5, 0.5];
     let (model, session) = config.build().unwrap();
+    let gains = session.controller().hierarchy().gains();
     let socket = FriSocket::bind(&config.fri).unwrap();
     let local = socket.local_addr();
     let (end, mut host) =
@@ -60,9 +62,9 @@ fn ten_thousand_cycles_of_the_loop_allocate_nothing() {
         lwrd::daemon::run(socket, session, end, faults, model)
     });
     let krc = SimKrc::spawn(local, "");
-    wait(&mut host, "monitoring", |s| s.state == lwrd::daemon::State::Monitoring);
-    host.push_command(LoopCommand::Session(lwrd::daemon::Request::Start)).unwrap();
-    wait(&mut host, "running", |s| s.state == lwrd::daemon::State::Running);
+    wait(&mut host, "monitoring", |s| s.state == State::Monitoring);
+    host.push_command(LoopCommand::Session(Request::Start)).unwrap();
+    wait(&mut host, "running", |s| s.state == State::Running);
     // Experiment #1's plan, begun at the desired pose of the hold.
     let probe = lwrd::daemon::Daemon::spawn(&daemon_config(|_| {})).unwrap();
     let plan = probe.plan_file(&repo_path("config/trajectory-exp1.json")).unwrap().0;
@@ -92,10 +94,26 @@ fn ten_thousand_cycles_of_the_loop_allocate_nothing() {
     wait(&mut host, "1000 cycles taught", |s| s.counters.cycles >= taught.counters.cycles + 1000);
     host.push_command(LoopCommand::Teach { on: false, ramp: 0.2 }).unwrap();
     let done = wait(&mut host, "held again", |s| !s.teaching && s.stiffness_scale == 1.0);
+    assert!(done.fault.is_none(), "{:?}", done.fault);
+    assert_eq!(done.state, State::Running);
+    // A fault and its handling: gains the loop trusts (the socket validates them) with an
+    // infinite stiffness make the law's torque NaN; the loop brakes for brake_time in CMD,
+    // keeps the evidence, asks for friStop, is Faulted once the KRC is in MON, and recovers.
+    let mut bad = gains;
+    bad.stiffness = [f64::INFINITY; 7];
+    host.push_command(LoopCommand::SetGains { gains: bad, ramp: 0.01 }).unwrap();
+    let braking = wait(&mut host, "braking", |s| s.state == State::Braking);
+    let faulted = wait(&mut host, "faulted", |s| s.state == State::Faulted);
+    host.push_command(LoopCommand::Session(Request::Recover)).unwrap();
+    let recovered = wait(&mut host, "recovered", |s| s.state == State::Monitoring);
+    let monitored = wait(&mut host, "500 cycles recovered", |s| {
+        s.counters.cycles >= recovered.counters.cycles + 500
+    });
     COUNTING.store(false, Ordering::SeqCst);
     assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), 0, "the loop allocated");
-    assert!(done.fault.is_none(), "{:?}", done.fault);
-    assert_eq!(done.state, lwrd::daemon::State::Running);
+    assert!(matches!(braking.fault, Some(Fault::NonFiniteTorque { .. })), "{:?}", braking.fault);
+    assert_eq!(faulted.fri_state, lwrd::fri_protocol::FriState::Monitor);
+    assert!(recovered.fault.is_none() && monitored.state == State::Monitoring);
     while host.push_command(LoopCommand::Shutdown).is_err() {}
     rt.join().unwrap();
     krc.stop();

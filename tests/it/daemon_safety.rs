@@ -2,7 +2,8 @@
 //! lockstep, triggered by its fault injection (network cuts, a controller restart, external
 //! loads) or by the configuration (limits tightened until the motion violates them): the
 //! fault, `Braking` with joint damping only for the configured time, `friStop`, `Faulted`
-//! refusing motion, the evidence the fault carries, and `recover`.
+//! refusing motion, the evidence the fault carries, and `recover` engaging again (or, for
+//! the position guard at a pose that violates it, the guard tripping again).
 
 use crate::common::udp::{LONG, SimKrc, daemon, engage, run_for, start_exp1};
 use lwrd::daemon::{CycleRecord, Daemon, DaemonConfig, FAULT_EVIDENCE, Fault, Request, State};
@@ -104,6 +105,20 @@ fn assert_fault_path(d: &mut Daemon, records: &mut Vec<CycleRecord>, brake: Brak
     fault
 }
 
+/// After a fault: `recover` goes back to `Monitoring` with the fault cleared, and an engage
+/// reaches `Running` again and holds for 500 cycles.
+fn recover_and_hold(d: &mut Daemon, records: &mut Vec<CycleRecord>) {
+    d.request(Request::Recover).unwrap();
+    let recovered = d
+        .wait_for("recovered", LONG, |r| records.push(r), |s| s.state == State::Monitoring)
+        .unwrap();
+    assert!(recovered.fault.is_none(), "{:?}", recovered.fault);
+    let engaged = engage(d, records);
+    assert!(engaged.fault.is_none(), "{:?}", engaged.fault);
+    let held = run_for(d, 500, records);
+    assert_eq!(held.state, State::Running, "{:?}", held.fault);
+}
+
 /// A 5 N·m kick on joint 4 for 0.2 s of the peer's clock, during the motion.
 const KICK: &str = "[[load]]\njoint = 4\ntorque = 5.0\nstart = 1.5\nend = 1.7\n";
 
@@ -179,6 +194,13 @@ fn position_guard_faults_brakes_and_stops() {
     d.request(Request::Start).unwrap();
     let fault = assert_fault_path(&mut d, &mut records, Brake::Full(0.5));
     assert!(matches!(fault, Fault::PositionLimit { joint: 3, .. }), "{fault:?}");
+    // Recovered at the same pose, the next engage trips the guard again.
+    d.request(Request::Recover).unwrap();
+    d.wait_for("recovered", LONG, |r| records.push(r), |s| s.state == State::Monitoring).unwrap();
+    d.request(Request::Start).unwrap();
+    let again =
+        d.wait_for("faulted again", LONG, |r| records.push(r), |s| s.fault.is_some()).unwrap();
+    assert!(matches!(again.fault, Some(Fault::PositionLimit { joint: 3, .. })), "{again:?}");
     drop(d);
     krc.stop();
 }
@@ -197,6 +219,8 @@ fn velocity_guard_faults() {
     let fault = assert_fault_path(&mut d, &mut records, Brake::Full(0.2));
     let Fault::VelocityLimit { dq, limit, .. } = fault else { panic!("{fault:?}") };
     assert!(dq.abs() > limit && limit < 0.05, "{fault:?}");
+    // Holding still is within the limit: recover and engage again.
+    recover_and_hold(&mut d, &mut records);
     drop(d);
     krc.stop();
 }
@@ -205,7 +229,7 @@ fn velocity_guard_faults() {
 fn task_error_bound_faults_under_a_push() {
     // 30 N down on the flange at t = 1.5 s (the peer's clock) against 1500 N/m: ≈ 2 cm,
     // far past a 5 mm bound on level 1.
-    let push = "[[load]]\nframe = \"tcp\"\nforce = [0.0, 0.0, -30.0]\nstart = 1.5\nend = 30.0\n";
+    let push = "[[load]]\nframe = \"tcp\"\nforce = [0.0, 0.0, -30.0]\nstart = 1.5\nend = 3.0\n";
     let mut d = daemon(|c| c.safety.task_error_bound = vec![0.005, 0.5, 0.5]);
     let krc = SimKrc::spawn(d.local_addr(), push);
     let mut records = Vec::new();
@@ -215,6 +239,9 @@ fn task_error_bound_faults_under_a_push() {
     let Fault::TaskError { level, error, bound } = fault else { panic!("{fault:?}") };
     assert_eq!(level, 1);
     assert!(error > bound && bound == 0.005, "{fault:?}");
+    // The push over (3 s on the robot's clock), recover and engage again.
+    d.wait_for("the push's end", LONG, |r| records.push(r), |s| s.time > 3.5).unwrap();
+    recover_and_hold(&mut d, &mut records);
     drop(d);
     krc.stop();
 }
@@ -245,6 +272,7 @@ fn a_short_cut_is_bridged_and_a_long_one_faults() {
     // The KRC, unanswered through the cut, has left CMD itself: nothing left to brake.
     let fault = assert_fault_path(&mut d, &mut records, Brake::UpTo(0.5));
     assert!(matches!(fault, Fault::MissedPackets { allowed: 3, missed } if missed >= 30));
+    recover_and_hold(&mut d, &mut records);
     drop(d);
     krc.stop();
 }

@@ -79,14 +79,20 @@ fn seconds(span: &str) -> f64 {
         }
 }
 
+/// `name` on the PATH. Missing, it fails the test (the README says the units are verified;
+/// `.ci/run` installs systemd where it is missing), unless `LWRD_NO_SYSTEMD=1` says to skip
+/// knowingly.
 fn tool(name: &str) -> Option<PathBuf> {
-    let found = std::env::var_os("PATH")?
-        .to_str()?
-        .split(':')
-        .map(|dir| Path::new(dir).join(name))
-        .find(|p| p.is_file());
+    let found = std::env::var_os("PATH").and_then(|path| {
+        std::env::split_paths(&path).map(|dir| dir.join(name)).find(|p| p.is_file())
+    });
     if found.is_none() {
-        println!("SKIPPED: {name} is not installed on this machine");
+        assert!(
+            std::env::var_os("LWRD_NO_SYSTEMD").is_some_and(|v| v == "1"),
+            "{name} is not installed: install systemd (apt-get install systemd), or set \
+             LWRD_NO_SYSTEMD=1 to skip the unit checks"
+        );
+        println!("SKIPPED (LWRD_NO_SYSTEMD=1): {name} is not installed on this machine");
     }
     found
 }
@@ -280,10 +286,11 @@ fn unit_hardening_scores_ok_in_systemd_analyze_security() {
         .unwrap();
     let all =
         format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    let Some(line) = all.lines().find(|l| l.contains("Overall exposure level")) else {
-        println!("SKIPPED: this systemd-analyze has no offline security report: {all}");
-        return;
-    };
+    // `--offline` is systemd 250 or newer (Debian 12 has 252).
+    let line = all
+        .lines()
+        .find(|l| l.contains("Overall exposure level"))
+        .unwrap_or_else(|| panic!("no offline security report (systemd ≥ 250 needed): {all}"));
     let score: f64 = line
         .split(':')
         .nth(1)

@@ -1,6 +1,6 @@
 //! Property tests with arbitrary JSON in every field: requests to a live daemon (the
 //! simulated KRC in lockstep, engaged) get exactly one well-formed answer each, in order,
-//! with the id echoed as sent, while the daemon goes on and its loop misses no cycle; and
+//! with the id echoed as sent, while the daemon goes on, never faults and drops no record; and
 //! the trajectory parser and plan builder, given arbitrary documents and CSV, never panic
 //! and end with a named error or a valid plan.
 
@@ -115,7 +115,7 @@ fn expected_id(request: &Value) -> String {
 }
 
 #[test]
-fn arbitrary_requests_get_one_answer_each_and_change_nothing_of_the_loop() {
+fn arbitrary_requests_get_one_answer_each_and_never_fault_or_stall_the_loop() {
     let rig = Rig::new("fuzz", |_| {});
     let mut c = rig.client();
     wait_state(&mut c, "Monitoring");
@@ -123,6 +123,7 @@ fn arbitrary_requests_get_one_answer_each_and_change_nothing_of_the_loop() {
     let before = wait_state(&mut c, "Running");
     let stream = UnixStream::connect(rig.path()).unwrap();
     let reader = std::cell::RefCell::new(BufReader::new(stream.try_clone().unwrap()));
+    let accepted = std::cell::RefCell::new(Vec::<String>::new());
     let mut runner = TestRunner::new(Config { cases: 400, ..Config::default() });
     runner
         .run(&request(), |r| {
@@ -145,6 +146,8 @@ fn arbitrary_requests_get_one_answer_each_and_change_nothing_of_the_loop() {
             prop_assert!(ok.is_some(), "{}", text);
             if ok == Some(false) {
                 prop_assert!(a["error"]["code"].is_string() && a["error"]["message"].is_string());
+            } else {
+                accepted.borrow_mut().push(r["method"].as_str().unwrap_or("?").to_owned());
             }
             let id = expected_id(&r);
             prop_assert!(
@@ -157,10 +160,19 @@ fn arbitrary_requests_get_one_answer_each_and_change_nothing_of_the_loop() {
             Ok(())
         })
         .unwrap();
-    // Still there, the loop unaffected.
+    // Still there, cycling, never faulted, no measurement rejected; and where no request
+    // that moves the session was carried out, still Running.
     let after = c.call("status", None).unwrap();
     assert!(after["counters"]["cycles"].as_u64() > before["counters"]["cycles"].as_u64());
-    assert_eq!(after["counters"]["missed"], before["counters"]["missed"], "{after}");
+    assert!(after["fault"].is_null(), "{after}");
+    assert_eq!(after["counters"]["rejected"], before["counters"]["rejected"], "{after}");
+    assert_eq!(after["errors"]["records_dropped"], 0, "{after}");
+    let accepted = accepted.into_inner();
+    let moving = ["engage", "disengage", "start", "stop", "hold", "set_gains", "teach", "recover"];
+    if !accepted.iter().any(|m| moving.contains(&m.as_str())) {
+        assert_eq!(after["state"], "Running", "accepted {accepted:?}: {after}");
+    }
+    eprintln!("carried out: {accepted:?}; state {}", after["state"]);
 }
 
 /// A document of the upload format with arbitrary values in its fields.

@@ -154,6 +154,7 @@ fn oversize_malformed_and_random_lines_are_answered_and_change_nothing() {
         b"\"params\":{\"id\":",
         b"7",
     ];
+    let mut errors = 0;
     for _ in 0..300 {
         let line: Vec<u8> = if rng.random::<bool>() {
             (0..rng.random_range(1..200))
@@ -170,8 +171,12 @@ fn oversize_malformed_and_random_lines_are_answered_and_change_nothing() {
         }
         let a = raw(&mut stream, &mut reader, &line);
         assert_eq!(a["v"], 1, "{a}");
-        assert!(a["ok"] == false || a["ok"] == true, "{a}");
+        assert_eq!(a["ok"], false, "a random line was carried out: {a}");
+        let code = a["error"]["code"].as_str().unwrap_or_else(|| panic!("no error code: {a}"));
+        assert!(!code.is_empty() && !a["error"]["message"].as_str().unwrap().is_empty(), "{a}");
+        errors += 1;
     }
+    assert!(errors > 250, "{errors} random lines answered");
     // The loop did not notice.
     let after = c.call("status", None).unwrap();
     assert_eq!(after["state"], "Running");
@@ -199,6 +204,7 @@ fn many_clients_beside_a_subscriber_that_never_reads() {
         code(c.call("subscribe", Some(json!({"stream": "status", "rate_hz": 0.0}))).unwrap_err());
     assert_eq!((e, field.as_deref()), (ErrorCode::InvalidParams, Some("params.rate_hz")));
     let started = Instant::now();
+    let cycles_before = c.call("status", None).unwrap()["counters"]["cycles"].as_u64().unwrap();
     let path = rig.path();
     let threads: Vec<_> = (0..16)
         .map(|_| {
@@ -226,9 +232,12 @@ fn many_clients_beside_a_subscriber_that_never_reads() {
             events += 1;
         }
     }
-    // The loop never waited for anyone.
+    // The loop went on through it all, dropped no record for the stalled subscriber and
+    // the 17 others, and its busy-poll counts add up: nobody's load reached it.
     let s = c.call("status", None).unwrap();
     assert_eq!(s["state"], "Running");
+    assert!(s["fault"].is_null(), "{s}");
+    assert!(s["counters"]["cycles"].as_u64().unwrap() > cycles_before + 100, "{s}");
     assert_eq!(s["errors"]["records_dropped"], 0, "{s}");
     let b = &s["busy_poll"];
     let count = |k: &str| b[k].as_u64().unwrap_or_else(|| panic!("busy_poll.{k}: {s}"));
@@ -334,7 +343,9 @@ fn the_socket_file_and_the_credentials_rule() {
     // Over the wire: another user, let through the file mode on purpose, is refused by
     // SO_PEERCRED (needs root to become someone else, and setpriv).
     let setpriv = std::path::Path::new("/usr/bin/setpriv");
-    if own == 0 && setpriv.exists() {
+    // As root (CI) it must run: setpriv (util-linux) is part of every Debian system.
+    assert!(own != 0 || setpriv.exists(), "root without /usr/bin/setpriv: install util-linux");
+    if own == 0 {
         std::fs::set_permissions(&rig.dir, std::fs::Permissions::from_mode(0o755)).unwrap();
         std::fs::set_permissions(rig.path(), std::fs::Permissions::from_mode(0o666)).unwrap();
         let out = std::process::Command::new(setpriv)
@@ -349,7 +360,7 @@ fn the_socket_file_and_the_credentials_rule() {
         assert!(!out.status.success(), "uid 65534 was let in");
         assert!(err.contains("PermissionDenied") && err.contains("uid 65534"), "{err}");
     } else {
-        eprintln!("skipped the SO_PEERCRED refusal over the wire: not root or no setpriv");
+        eprintln!("skipped the SO_PEERCRED refusal over the wire: not root (CI is)");
     }
     // A second daemon on the same path is refused, naming it.
     let again = SocketConfig { path: Some(rig.path()), ..Default::default() };

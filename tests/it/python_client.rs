@@ -29,7 +29,18 @@ fn the_python_client_suite_passes_against_this_build() {
         .find_map(|line| line.strip_prefix("Ran "))
         .and_then(|rest| rest.split_whitespace().next())
         .and_then(|n| n.parse::<u32>().ok());
-    assert!(ran.is_some_and(|n| n > 0), "no Python test ran:\n{stderr}");
+    // Exactly the count the README states ("its 28 tests"): a test lost, or one added
+    // without the README, fails here.
+    let readme = std::fs::read_to_string(crate::common::repo_path("README.md")).unwrap();
+    let stated = readme
+        .find(" tests run against a real `lwrd run`")
+        .and_then(|at| readme[..at].rsplit(' ').next())
+        .and_then(|n| n.parse::<u32>().ok())
+        .expect("the README states the Python tests' count");
+    assert_eq!(ran, Some(stated), "Python tests run against the README's count:\n{stderr}");
+    if std::env::var_os("LWRD_PYTHON_EXTRAS").is_some_and(|v| v == "required") {
+        assert!(!stderr.contains("skipped"), "a Python test was skipped:\n{stderr}");
+    }
     // What was skipped, and why, is in the output of `cargo test -- --nocapture`.
     println!("{stderr}");
 }

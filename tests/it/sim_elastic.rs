@@ -246,7 +246,9 @@ fn the_torque_loop_shapes_the_modes_to_the_apparent_motor_inertia_and_damps_them
             assert!((measured / omega - 1.0).abs() < 5e-3, "ω {measured} against {omega}");
             assert!(decay > 0.95, "an undamped loop lost amplitude ({decay})");
         } else {
-            assert!(measured.is_nan() || decay < 0.05, "ζ = 0.7 kept {decay} of the mode");
+            // Damped within a few periods (its frequency may be unmeasurable then: NaN), and
+            // the simulation did not diverge (a NaN or growing amplitude fails).
+            assert!(decay.is_finite() && decay < 0.05, "ζ = 0.7 kept {decay} of the mode");
         }
     }
 }

@@ -747,15 +747,18 @@ fn drives_off_hold_the_robot_and_move_the_setpoint() {
     let msr = run(&mut krc, &mut s, 100);
     assert_eq!(msr.robot.power, 0x7F);
     assert_eq!(msr.interface.state, FriState::Command);
-    assert!(checks_fired(&mut krc).is_empty(), "the remote mirrored while the drives were off");
-    let powers: Vec<bool> = krc
-        .drain_events()
-        .filter_map(|e| match e.kind {
-            EventKind::Power { on } => Some(on),
+    // One drain: the power events, and no check fired (the remote mirrored while the drives
+    // were off).
+    let events: Vec<EventKind> = krc.drain_events().map(|e| e.kind).collect();
+    let powers: Vec<bool> = events
+        .iter()
+        .filter_map(|e| match e {
+            EventKind::Power { on } => Some(*on),
             _ => None,
         })
         .collect();
-    assert!(powers.is_empty() || powers == [false, true]);
+    assert_eq!(powers, [false, true], "the drives went off at 0.3 s and on at 0.5 s: {events:?}");
+    assert!(!events.iter().any(|e| matches!(e, EventKind::Check { .. })), "{events:?}");
 }
 
 #[test]
