@@ -131,10 +131,17 @@ fn ready_watchdog_and_sigterm_stop() {
 
     // SIGTERM: blend out, friStop, STOPPING=1, exit 0.
     // SAFETY: kill(2) on our own child's pid.
+    let sent = Instant::now();
     assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
     let status = child.wait().unwrap();
+    let took = sent.elapsed();
     log.extend(lines.iter()); // to the end of its stderr
     assert!(status.success(), "exit {status:?}; log {log:?}");
+    // Within the 5 s the unit allows (TimeoutStopSec) before systemd kills it.
+    let unit = std::fs::read_to_string(repo_path("systemd/lwrd.service")).unwrap();
+    assert!(unit.lines().any(|l| l.trim() == "TimeoutStopSec=5s"), "the unit's stop bound");
+    assert!(took < Duration::from_secs(5), "SIGTERM to exit took {took:?}; log {log:?}");
+    eprintln!("SIGTERM to exit, engaged and tracking: {took:?}");
     let last = messages(&notify, Duration::from_millis(100));
     assert!(last.iter().any(|m| m.contains("STOPPING=1")), "{last:?}");
     assert!(log.iter().any(|l| l.contains("stopped after") && l.contains("Monitoring")), "{log:?}");
