@@ -26,6 +26,7 @@ mod daemon_link;
 mod daemon_loop_no_alloc;
 mod daemon_no_alloc;
 mod daemon_peer;
+mod daemon_realtime;
 mod daemon_run;
 mod daemon_safety;
 mod daemon_session;
