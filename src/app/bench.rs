@@ -424,26 +424,39 @@ fn collect(
 /// timing figures.
 ///
 /// # Errors
-/// A socket that does not bind, an RT set-up that fails, or a session that does not reach
-/// its states in time.
+/// A socket that does not bind, an RT set-up that fails, a session that does not reach
+/// its states in time, or a fault anywhere in the bench (the message then says whether the
+/// host was late meanwhile: the simulated KRC's late starts, the hypervisor's steal).
 pub fn bench_loop(config: &Config, sim_config: &Path, seconds: f64) -> Result<LoopBench> {
     let config = loopback(config)?;
     let mut daemon = Daemon::spawn(&config)?;
     let policy =
         format!("{} priority {}", daemon.rt_report().policy.name(), daemon.rt_report().priority);
     let (stop, peer) = peer_for(&daemon, sim_config, config.rt.priority)?;
-    let measured = (|| -> Result<(Vec<CycleRecord>, Option<Steal>)> {
+    let clock = StealClock::start();
+    let measured = (|| -> Result<Vec<CycleRecord>> {
         wait_state(&mut daemon, "monitor mode", State::Monitoring)?;
         daemon.request(Request::Start)?;
         wait_state(&mut daemon, "Running", State::Running)?;
-        let clock = StealClock::start();
-        let records = collect(&mut daemon, seconds, |r| r.state == State::Running)?;
-        Ok((records, clock.and_then(StealClock::stop)))
+        collect(&mut daemon, seconds, |r| r.state == State::Running)
     })();
+    let steal = clock.and_then(StealClock::stop);
     let (_, last) = daemon.shutdown()?;
     stop.store(true, Ordering::Relaxed);
-    let _ = peer.join();
-    let (records, steal) = measured?;
+    let summary = peer.join().ok().and_then(std::result::Result::ok);
+    // A fault anywhere in the bench fails it, with what the host did meanwhile.
+    let failed = match (&measured, last.fault) {
+        (Err(e), _) => Some(e.to_string()),
+        (Ok(_), Some(fault)) => Some(format!("a fault during the bench: {fault}")),
+        (Ok(_), None) => None,
+    };
+    if let Some(failed) = failed {
+        return Err(match host_late(summary.as_ref(), steal) {
+            Some(late) => format!("{failed}\n  {late}").into(),
+            None => failed.into(),
+        });
+    }
+    let records = measured?;
     Ok(LoopBench {
         seconds,
         policy,
@@ -455,6 +468,22 @@ pub fn bench_loop(config: &Config, sim_config: &Path, seconds: f64) -> Result<Lo
         steal,
         last: records.last().map(|r| (r.q, r.dq)),
     })
+}
+
+/// What the host did to a real-time bench, in words, if it was late: the simulated KRC's
+/// cycles that started over half a period late, time the hypervisor stole.
+fn host_late(summary: Option<&Summary>, steal: Option<Steal>) -> Option<String> {
+    let mut late = Vec::new();
+    if let Some(s) = summary.filter(|s| s.overruns > 0) {
+        late.push(format!(
+            "{} of the simulated KRC's {} cycles started over half a period late",
+            s.overruns, s.cycles
+        ));
+    }
+    if let Some(s) = steal.filter(|s| s.seconds > 0.0) {
+        late.push(format!("the hypervisor stole {:.0} ms of the CPUs", s.seconds * 1e3));
+    }
+    (!late.is_empty()).then(|| format!("the host was late: {}", late.join("; ")))
 }
 
 /// The bare echo's figures.

@@ -17,25 +17,25 @@ fn text(out: &[u8]) -> String {
     String::from_utf8_lossy(out).into_owned()
 }
 
-/// On a machine busy with other work the simulated KRC can fault the bench (it is a real-time
-/// loop: check 7, commands missing, when the daemon's answers come late), which the bench
-/// reports and exits non-zero, as it should; up to eight runs are made for one without a
-/// fault (three were not enough beside two busy loops on a VM that held threads up for
-/// milliseconds: all three faulted). Any other failure fails at once.
-fn bench_without_a_krc_fault() -> Output {
+/// On a machine busy with other work the host can stall the real-time threads for
+/// milliseconds, and the simulated KRC then faults the bench (check 7, commands missing),
+/// which the bench reports and exits non-zero, as it should, saying that the host was late
+/// (the simulated KRC's late starts, the hypervisor's steal). Only such a run is made again,
+/// up to eight times; a fault while the host kept time, or any other failure, fails at once.
+fn bench_unless_the_host_was_late() -> Output {
     for _ in 0..7 {
         let out = lwrd(&["bench", "loop", "--baseline", "--seconds", "1", "--json"]);
-        if out.status.success() || !text(&out.stderr).contains("a fault while") {
+        if out.status.success() || !text(&out.stderr).contains("the host was late:") {
             return out;
         }
-        eprintln!("the bench faulted (a loaded machine): {}", text(&out.stderr));
+        eprintln!("the host spoiled the bench: {}", text(&out.stderr));
     }
     lwrd(&["bench", "loop", "--baseline", "--seconds", "1", "--json"])
 }
 
 #[test]
 fn the_baseline_reports_the_echo_the_daemon_the_hot_step_and_cycle_and_their_ratios() {
-    let out = bench_without_a_krc_fault();
+    let out = bench_unless_the_host_was_late();
     assert!(out.status.success(), "{}{}", text(&out.stdout), text(&out.stderr));
     let b: serde_json::Value = serde_json::from_slice(&out.stdout)
         .unwrap_or_else(|e| panic!("{e}: {}", text(&out.stdout)));
@@ -53,6 +53,7 @@ fn the_baseline_reports_the_echo_the_daemon_the_hot_step_and_cycle_and_their_rat
     assert_eq!(b["hot_cycle"]["count"], 600, "{}", b["hot_cycle"]);
     assert!(f(&b["hot_cycle"]["p50_us"]) > 0.0);
     // The daemon held in Running, the law timed in every one of those cycles.
+    assert!(b["daemon"]["fault"].is_null(), "{}", b["daemon"]);
     let running = &b["daemon"]["running"];
     let cycles = running["cycles"].as_u64().unwrap();
     assert!(cycles >= 1, "{running}");

@@ -67,7 +67,8 @@ fn config(name: &str, urdf: &Path, extra: &str) -> PathBuf {
 /// For the run that must yield figures on a shared CI machine: a stall of the VM must not end
 /// it, so the simulated KRC only reports missing answers and bad quality (instead of falling
 /// back), and the daemon tolerates missed packets and any quality. The timing figures still
-/// count every miss.
+/// count every miss. These tests check the report, not the daemon's timing: the daemon is
+/// held to the KRC's rules, with the shipped limits, by `daemon_realtime`.
 fn tolerant(name: &str, daemon_config: &Path) -> PathBuf {
     let text = std::fs::read_to_string(daemon_config).unwrap();
     let text = replaced(&text, "max_missed = 3", "max_missed = 1000000");
