@@ -8,7 +8,11 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
+import shutil
 import socket
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -346,6 +350,51 @@ class Session(unittest.TestCase):
             self.client.call("status", {"verbose": True})
         self.assertEqual(e.exception.code, "invalid_params", str(e.exception))
         # Still in step: the next answer is this request's.
+        self.assertIn("state", self.client.status())
+
+    @unittest.skipUnless(
+        os.geteuid() == 0 and Path("/usr/bin/setpriv").exists(),
+        "connecting as another user needs root and setpriv (CI runs as root)",
+    )
+    def test_another_user_is_refused_with_permission_denied(self) -> None:
+        # The file mode opened on purpose: the daemon's SO_PEERCRED check still refuses
+        # uid 65534. The client runs as that user, from a copy it can read.
+        package = Path(tempfile.mkdtemp(prefix="lwrd-nobody-"))
+        shutil.copytree(REPO / "python" / "lwrd", package / "lwrd")
+        for path in [package, *package.rglob("*")]:
+            path.chmod(0o755 if path.is_dir() else 0o644)
+        self.rig.dir.chmod(0o755)
+        self.rig.socket.chmod(0o666)
+        nobody = ["/usr/bin/setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
+        env = {"PYTHONPATH": str(package), "PATH": "/usr/bin:/bin"}
+        # An interpreter that user may run (a pyenv one under /root may not be).
+        pythons = [p for p in (sys.executable, "/usr/bin/python3") if p]
+        def runs(python: str) -> bool:
+            return subprocess.run([*nobody, python, "-c", "pass"], env=env).returncode == 0
+
+        runnable = [p for p in pythons if runs(p)]
+        python = runnable[0] if runnable else None
+        self.assertIsNotNone(python, f"uid 65534 can run none of {pythons}")
+        script = (
+            "import sys, lwrd\n"
+            "try:\n"
+            "    lwrd.Client(sys.argv[1]).status()\n"
+            "except lwrd.LwrdError as e:\n"
+            "    print(e.code, e.message)\n"
+            "    sys.exit(3)\n"
+        )
+        out = subprocess.run(
+            [*nobody, str(python), "-c", script, str(self.rig.socket)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=LONG,
+        )
+        shutil.rmtree(package)
+        self.assertEqual(out.returncode, 3, out.stdout + out.stderr)
+        self.assertTrue(out.stdout.startswith("permission_denied "), out.stdout)
+        self.assertIn("uid 65534", out.stdout)
+        # The daemon goes on for everyone else.
         self.assertIn("state", self.client.status())
 
     def test_record_finishes_and_starts_files(self) -> None:
