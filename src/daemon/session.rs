@@ -496,7 +496,6 @@ pub struct Session {
     /// Hold the measured pose at the next commanding cycle (leaving teaching).
     hold_measured: bool,
     last_tau: Joints,
-    missed_in_row: u32,
     fault: Option<Fault>,
     counters: Counters,
     pending: Option<Request>,
@@ -548,7 +547,6 @@ impl Session {
             teaching: false,
             hold_measured: false,
             last_tau: SVector::zeros(),
-            missed_in_row: 0,
             fault: None,
             counters: Counters::default(),
             pending: None,
@@ -662,16 +660,12 @@ impl Session {
         if self.commanding() {
             self.fault.get_or_insert(fault);
         }
-        let next = match self.state {
-            State::Faulted => State::Faulted,
-            _ if self.fault.is_some() => State::Faulted,
-            _ => State::Waiting,
-        };
+        // `Faulted` always carries its fault: it stays.
+        let next = if self.fault.is_some() { State::Faulted } else { State::Waiting };
         self.enter(next, self.last_time);
         self.linked = false;
         self.tracker.reset();
         self.velocity.reset();
-        self.missed_in_row = 0;
     }
 
     /// Starts following the plan passed to [`on_measurement`](Self::on_measurement) from
@@ -818,7 +812,8 @@ impl Session {
             self.teaching = false;
         }
         if !matches!(state, State::Engaging | State::Running | State::Stopping) {
-            self.tracking = None; // a trajectory ends with the commanding
+            // A trajectory ends with the commanding: the desired values hold where it was.
+            self.hold();
         }
     }
 
@@ -955,7 +950,6 @@ impl Session {
         // the first measurement.
         let now = if self.started { self.last_time + dt } else { 0.0 };
         self.started = true;
-        self.missed_in_row = 0;
         if gap > self.config.max_missed && self.commanding() {
             self.fail(Fault::MissedPackets { missed: gap, allowed: self.config.max_missed }, now);
         }

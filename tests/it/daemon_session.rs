@@ -294,16 +294,45 @@ fn a_non_finite_first_measurement_begins_no_session() {
     assert_eq!(s.state(), State::Monitoring);
 }
 
-#[test]
-fn the_trajectory_time_stops_at_the_end_of_the_plan() {
+/// Experiment #1's plan, begun at the session's desired values.
+fn exp1_plan(s: &Session) -> lwrd::trajectory::Plan<7> {
     use lwrd::trajectory::{Plan, TrajectoryLimits, Upload};
-    let (mut s, mut krc) = running(session());
     let text = std::fs::read_to_string(repo_path("config/trajectory-exp1.json")).unwrap();
     let limits = TrajectoryLimits::default();
     let upload = Upload::from_json(&text, &limits).unwrap();
     let hierarchy = s.controller().hierarchy().clone();
     let (plan, _) = Plan::build(&upload, &hierarchy, s.controller().model(), &limits).unwrap();
-    let plan = plan.begin(s.desired()).unwrap();
+    plan.begin(s.desired()).unwrap()
+}
+
+#[test]
+fn a_trajectory_runs_on_while_stopping_and_ends_with_a_fault() {
+    let (mut s, mut krc) = running(session_with(|c| c.task_error_bound = [f64::INFINITY; 7]));
+    let plan = exp1_plan(&s);
+    s.start_trajectory();
+    for _ in 0..1000 {
+        s.on_measurement(&krc.msr(), Some(&plan));
+    }
+    let before = s.trajectory_time().expect("tracking");
+    assert!(before > 0.9, "{before}");
+    s.request(Request::Stop);
+    for _ in 0..100 {
+        s.on_measurement(&krc.msr(), Some(&plan));
+    }
+    assert_eq!(s.state(), State::Stopping);
+    let stopping = s.trajectory_time().expect("the trajectory goes on while blending out");
+    assert!(stopping > before + 0.09, "{before} → {stopping}");
+    krc.quality = Quality::Bad;
+    s.on_measurement(&krc.msr(), Some(&plan));
+    assert_eq!(s.state(), State::Braking);
+    assert_eq!(s.trajectory_time(), None, "a fault ends the trajectory");
+    assert_eq!(s.desired().dx.norm(), 0.0, "and holds");
+}
+
+#[test]
+fn the_trajectory_time_stops_at_the_end_of_the_plan() {
+    let (mut s, mut krc) = running(session());
+    let plan = exp1_plan(&s);
     s.start_trajectory();
     // 13 s of cycles on a 12 s plan.
     for _ in 0..13_000 {
