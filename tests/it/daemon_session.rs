@@ -708,3 +708,38 @@ fn the_sequence_counter_wraps_while_commanding_without_a_fault() {
     let c = s.counters();
     assert_eq!((c.resynced, c.sessions, c.missed), (0, 1, 2));
 }
+
+#[test]
+fn silence_while_commanding_faults_past_max_missed_periods_and_ends_the_session_at_its_timeout() {
+    use lwrd::daemon::{Cancel, Outcome};
+    // max_missed = 3 at 1 ms: the 4th measurement overdue (half a period of tolerance) is
+    // a lost link; 4.4 ms of silence is 3 overdue, 4.6 ms is 4.
+    let (mut s, _krc) = running(session());
+    s.on_silence(0.0044);
+    assert_eq!(s.fault(), None, "3 overdue are within max_missed");
+    s.on_silence(0.0046);
+    assert_eq!(s.fault(), Some(Fault::LinkLost { silent_ms: 4.6, allowed: 3 }));
+    assert_eq!(s.state(), State::Faulted, "nothing to brake with: Faulted at once");
+    assert!(s.linked(), "the FRI session goes on until silence_timeout");
+    s.on_silence(1.0);
+    assert!(!s.linked());
+    assert_eq!(s.state(), State::Faulted, "Faulted stays");
+    assert_eq!(s.fault(), Some(Fault::LinkLost { silent_ms: 4.6, allowed: 3 }), "the first kept");
+    // Not commanding: silence faults nothing; at silence_timeout the session ends and
+    // cancels the request it carried.
+    let (mut s, mut krc) = (session(), Krc::new());
+    s.on_measurement(&krc.msr(), None);
+    s.request(Request::Start);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.state(), State::Starting);
+    s.on_silence(0.999);
+    assert_eq!((s.state(), s.fault(), s.linked()), (State::Starting, None, true));
+    s.on_silence(1.0);
+    assert_eq!((s.state(), s.fault(), s.linked()), (State::Waiting, None, false));
+    let last = s.last_request().unwrap();
+    assert_eq!(last.request, Request::Start);
+    assert_eq!(last.outcome, Outcome::Cancelled(Cancel::Silence { silent_ms: 1000.0 }));
+    // The robot back: a new FRI session, in monitor mode.
+    s.on_measurement(&krc.msr(), None).unwrap();
+    assert_eq!((s.state(), s.counters().sessions), (State::Monitoring, 2));
+}
