@@ -743,3 +743,46 @@ fn silence_while_commanding_faults_past_max_missed_periods_and_ends_the_session_
     s.on_measurement(&krc.msr(), None).unwrap();
     assert_eq!((s.state(), s.counters().sessions), (State::Monitoring, 2));
 }
+
+#[test]
+fn a_datagram_within_the_reorder_window_is_ignored_and_one_behind_it_restarts_the_session() {
+    use lwrd::daemon::REORDER_WINDOW;
+    for (behind, restart) in [(REORDER_WINDOW, false), (REORDER_WINDOW + 1, true)] {
+        let (mut s, mut krc) = running(session());
+        let newest = krc.seq;
+        krc.seq = newest.wrapping_sub(behind + 1); // msr() adds one
+        let answer = s.on_measurement(&krc.msr(), None);
+        let c = s.counters();
+        if restart {
+            assert!(answer.is_some(), "a restarted counter's first datagram is answered");
+            assert_eq!((c.resynced, c.sessions, c.ignored), (1, 2, 0), "behind {behind}");
+            let last = newest;
+            let seq = newest.wrapping_sub(behind);
+            assert_eq!(s.fault(), Some(Fault::ControllerRestart { last, seq }));
+        } else {
+            assert!(answer.is_none(), "behind {behind}: overtaken on the way, not answered");
+            assert_eq!((c.resynced, c.sessions, c.ignored), (0, 1, 1), "behind {behind}");
+            assert_eq!(s.fault(), None);
+        }
+    }
+}
+
+#[test]
+fn a_jump_ahead_past_silence_timeout_restarts_the_session_and_one_within_it_is_missed() {
+    // silence_timeout 1 s at 1 ms (as f32, a hair over: 1000 periods are a hair under 1 s):
+    // 999 missed are a gap, 1001 a restart.
+    for (missed, restart) in [(999u16, false), (1001, true)] {
+        let (mut s, mut krc) = (session(), Krc::new());
+        s.on_measurement(&krc.msr(), None);
+        krc.seq = krc.seq.wrapping_add(missed);
+        s.on_measurement(&krc.msr(), None).unwrap();
+        let c = s.counters();
+        if restart {
+            assert_eq!((c.resynced, c.sessions, c.missed), (1, 2, 0), "{missed}: {c:?}");
+        } else {
+            assert_eq!((c.resynced, c.sessions, c.missed), (0, 1, 999), "{missed}: {c:?}");
+            assert!((s.time() - 1.0).abs() < 1e-6, "the gap is on the clock: {}", s.time());
+        }
+        assert_eq!(s.state(), State::Monitoring);
+    }
+}
