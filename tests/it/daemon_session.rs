@@ -279,6 +279,7 @@ fn the_answer_to_a_non_finite_measurement_carries_the_krl_request() {
     let cmd = s.on_measurement(&bad, None).unwrap();
     assert_eq!(cmd.krl.int_data[15], krl::STOP);
     assert_eq!(s.state(), State::Faulted, "outside CMD the KRC holds the robot itself");
+    assert_eq!(s.counters().rejected, 1, "the datagram counted as rejected");
 }
 
 #[test]
@@ -785,4 +786,83 @@ fn a_jump_ahead_past_silence_timeout_restarts_the_session_and_one_within_it_is_m
         }
         assert_eq!(s.state(), State::Monitoring);
     }
+}
+
+#[test]
+fn the_clock_runs_at_the_period_the_krc_reports() {
+    // friOpen(2), as the Stanford FRI-Library's KRL program opens it: 2 ms a measurement.
+    let (mut s, mut krc) = (session(), Krc::new());
+    let mut msr = krc.msr();
+    msr.interface.desired_msr_sample_time = 0.002;
+    s.on_measurement(&msr, None);
+    assert!((s.period() - 0.002).abs() < 1e-6, "{}", s.period());
+    for _ in 0..10 {
+        let mut msr = krc.msr();
+        msr.interface.desired_msr_sample_time = 0.002;
+        s.on_measurement(&msr, None);
+    }
+    assert!((s.time() - 0.020).abs() < 1e-6, "10 measurements of 2 ms: {}", s.time());
+    // A datagram without a period keeps the last one.
+    let mut msr = krc.msr();
+    msr.interface.desired_msr_sample_time = 0.0;
+    s.on_measurement(&msr, None);
+    assert!((s.period() - 0.002).abs() < 1e-6 && (s.time() - 0.022).abs() < 1e-6);
+}
+
+#[test]
+fn a_stop_while_starting_withdraws_the_start() {
+    use lwrd::daemon::Outcome;
+    let (mut s, mut krc) = (session(), Krc::new());
+    s.on_measurement(&krc.msr(), None);
+    s.request(Request::Start);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.state(), State::Starting);
+    s.request(Request::Stop);
+    let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+    assert_eq!(s.state(), State::Monitoring);
+    assert_eq!(s.last_request().unwrap().outcome, Outcome::Accepted);
+    assert_eq!(cmd.krl.int_data[15], krl::STOP, "friStart withdrawn");
+}
+
+#[test]
+fn a_start_the_krc_never_grants_is_given_up_after_start_timeout() {
+    use lwrd::daemon::{Cancel, Outcome};
+    let (mut s, mut krc) = (session_with(|c| c.start_timeout = 0.5), Krc::new());
+    s.on_measurement(&krc.msr(), None);
+    s.request(Request::Start);
+    // The request is taken at the next cycle (t = 1 ms); 0.5 s later it is given up.
+    for _ in 0..500 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert_eq!(s.state(), State::Starting, "499 ms: still waiting");
+    let mut msr = krc.msr();
+    msr.krl.int_data[14] = 1;
+    let cmd = s.on_measurement(&msr, None).unwrap();
+    assert_eq!(s.state(), State::Monitoring);
+    assert_eq!(cmd.krl.int_data[15], krl::STOP);
+    let last = s.last_request().unwrap();
+    let Outcome::Cancelled(Cancel::StartTimeout { seconds, state, power, code, .. }) = last.outcome
+    else {
+        panic!("{last:?}")
+    };
+    assert_eq!((seconds, state, power, code), (0.5, FriState::Monitor, 0x7F, 1));
+    assert_eq!(s.fault(), None, "not a fault: nothing was commanded");
+}
+
+#[test]
+fn a_stop_blends_out_and_waits_in_stopping_until_the_krc_is_in_mon() {
+    let (mut s, mut krc) = running(session());
+    s.request(Request::Stop);
+    // The blend (0.5 s), then friStop asked for while the KRC is still in CMD: no torque,
+    // still Stopping.
+    for _ in 0..1000 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+    assert_eq!(s.state(), State::Stopping, "the KRC is still in CMD");
+    assert_eq!(cmd.krl.int_data[15], krl::STOP);
+    assert_eq!(cmd.command.add_jnt_trq, [0.0; 7], "blended out");
+    krc.state = FriState::Monitor;
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!((s.state(), s.fault()), (State::Monitoring, None));
 }
