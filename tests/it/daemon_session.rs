@@ -828,16 +828,25 @@ fn a_stop_while_starting_withdraws_the_start() {
 fn a_start_the_krc_never_grants_is_given_up_after_start_timeout() {
     use lwrd::daemon::{Cancel, Outcome};
     let (mut s, mut krc) = (session_with(|c| c.start_timeout = 0.5), Krc::new());
-    s.on_measurement(&krc.msr(), None);
-    s.request(Request::Start);
-    // The request is taken at the next cycle (t = 1 ms); 0.5 s later it is given up.
-    for _ in 0..500 {
+    // A second in monitor mode first: the timeout counts from the start, not from 0.
+    for _ in 0..1000 {
         s.on_measurement(&krc.msr(), None);
     }
-    assert_eq!(s.state(), State::Starting, "499 ms: still waiting");
-    let mut msr = krc.msr();
-    msr.krl.int_data[14] = 1;
-    let cmd = s.on_measurement(&msr, None).unwrap();
+    s.request(Request::Start);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.state(), State::Starting);
+    // The KRL program reports code 1 meanwhile; the start is given up 500 cycles on.
+    let mut waited = 0;
+    let cmd = loop {
+        let mut msr = krc.msr();
+        msr.krl.int_data[14] = 1;
+        let cmd = s.on_measurement(&msr, None).unwrap();
+        waited += 1;
+        if s.state() != State::Starting || waited > 2000 {
+            break cmd;
+        }
+    };
+    assert!((499..=501).contains(&waited), "given up after {waited} cycles, not 0.5 s");
     assert_eq!(s.state(), State::Monitoring);
     assert_eq!(cmd.krl.int_data[15], krl::STOP);
     let last = s.last_request().unwrap();
@@ -865,4 +874,33 @@ fn a_stop_blends_out_and_waits_in_stopping_until_the_krc_is_in_mon() {
     krc.state = FriState::Monitor;
     s.on_measurement(&krc.msr(), None);
     assert_eq!((s.state(), s.fault()), (State::Monitoring, None));
+}
+
+#[test]
+fn a_robot_back_in_cmd_after_a_lost_link_is_braked_then_stopped() {
+    let (mut s, mut krc) = running(session());
+    s.on_silence(0.010);
+    assert_eq!(s.state(), State::Faulted);
+    // The datagrams come again and the KRC is still in CMD: brake with damping only for
+    // brake_time (friStart kept), then friStop; Faulted once it is in MON.
+    let mut asked_stop_at = None;
+    for cycle in 0..1000 {
+        krc.q[4] += 1e-5;
+        let in_cmd = krc.state == FriState::Command;
+        let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+        if in_cmd {
+            assert_eq!(s.state(), State::Braking, "cycle {cycle}");
+            if cycle >= 5 {
+                assert_damping_only(&s, &cmd, "braking after the link came back");
+            }
+        }
+        if cmd.krl.int_data[15] == krl::STOP && asked_stop_at.is_none() {
+            asked_stop_at = Some(cycle);
+            krc.state = FriState::Monitor;
+        }
+    }
+    let at = asked_stop_at.expect("friStop asked for");
+    assert!((495..=505).contains(&at), "friStop after brake_time: cycle {at}");
+    assert_eq!(s.state(), State::Faulted);
+    assert!(matches!(s.fault(), Some(Fault::LinkLost { .. })), "{:?}", s.fault());
 }
