@@ -308,3 +308,19 @@ fn a_controller_restart_faults_and_recover_engages_again() {
     drop(d);
     krc.stop();
 }
+
+#[test]
+fn the_robots_counter_wrapping_while_tracking_is_neither_a_restart_nor_a_miss() {
+    // The simulated KRC's counter starts at 64 000: it wraps 65 535 → 0 about 1.5 s into
+    // the session, while the daemon tracks experiment #1's motion.
+    let (mut records, end, d, krc) = track_under(|_| {}, "", &["krc.first_seq=64000"], 4000);
+    assert!(end.fault.is_none(), "{:?}", end.fault);
+    assert_eq!(end.state, State::Running);
+    assert!(records.iter().any(|r| r.seq == 0), "the counter wrapped while tracked");
+    let c = end.counters;
+    assert_eq!((c.resynced, c.sessions, c.missed), (0, 1, 0), "{c:?}");
+    records.retain(|r| r.seq < 100 || r.seq > 65_400);
+    assert!(records.windows(2).all(|w| w[1].time > w[0].time), "the clock ran on across it");
+    drop(d);
+    krc.stop();
+}
