@@ -225,8 +225,13 @@ fn each_guard_faults_with_its_numbers() {
     krc.q[5] += 0.01;
     s.on_measurement(&krc.msr(), None);
     assert!(matches!(s.fault(), Some(Fault::VelocityLimit { joint: 5, .. })), "{:?}", s.fault());
-    // Quality below OK while commanding.
+    // Quality at the minimum (OK) keeps commanding; below it faults.
     let (mut s, mut krc) = running(session());
+    krc.quality = Quality::Ok;
+    for _ in 0..100 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert_eq!((s.state(), s.fault()), (State::Running, None), "OK is the minimum");
     krc.quality = Quality::Bad;
     s.on_measurement(&krc.msr(), None);
     assert_eq!(s.fault(), Some(Fault::Quality { quality: Quality::Bad, minimum: Quality::Ok }));
