@@ -4,7 +4,7 @@
 
 use crate::common::repo_path;
 use fri_protocol::{CommandFlags, FriState, MsrDatagram, Quality};
-use lwrd::control::{Controller, Hierarchy, HierarchyConfig, Law, VelocityEstimator};
+use lwrd::control::{Controller, Hierarchy, HierarchyConfig, Law, Singularity, VelocityEstimator};
 use lwrd::daemon::{Fault, Request, Session, SessionConfig, State, krl};
 use lwrd::model::{Model, ModelConfig};
 
@@ -13,17 +13,20 @@ fn session() -> Session {
 }
 
 fn session_with(change: impl FnOnce(&mut SessionConfig)) -> Session {
+    session_of(change, Singularity::default())
+}
+
+/// A session with the singularity handling `singularity`.
+fn session_of(change: impl FnOnce(&mut SessionConfig), singularity: Singularity) -> Session {
     let config = HierarchyConfig::load(&repo_path("config/hierarchy-lwr.toml")).unwrap();
     let model: Model<7> =
         ModelConfig::load(config.model.as_ref().unwrap()).unwrap().build().unwrap();
     let hierarchy = Hierarchy::new(&config, &model).unwrap();
     let mut defaults = SessionConfig::defaults(&model);
     change(&mut defaults);
-    Session::new(
-        defaults,
-        Controller::new(model, hierarchy, Law::default()),
-        VelocityEstimator::new(None).unwrap(),
-    )
+    let mut controller = Controller::new(model, hierarchy, Law::default());
+    controller.set_singularity(singularity);
+    Session::new(defaults, controller, VelocityEstimator::new(None).unwrap())
 }
 
 const Q0: [f32; 7] = [-0.7, -0.554, 0.22, 1.45, -0.24, -1.1, 0.4];
@@ -908,4 +911,105 @@ fn a_robot_back_in_cmd_after_a_lost_link_is_braked_then_stopped() {
     assert!((495..=505).contains(&at), "friStop after brake_time: cycle {at}");
     assert_eq!(s.state(), State::Faulted);
     assert!(matches!(s.fault(), Some(Fault::LinkLost { .. })), "{:?}", s.fault());
+}
+
+#[test]
+fn taught_the_desired_pose_follows_the_hand_and_leaving_holds_where_it_was_left() {
+    let (mut s, mut krc) = running(session());
+    let error = |s: &Session| s.controller().output.error.norm();
+    // Ramping out over 1 s: at 10–20 % the stiffness still pulls towards the held pose, so
+    // a displacement reads as an error.
+    s.teach(true, 1.0);
+    for _ in 0..100 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    for _ in 0..100 {
+        krc.q[0] += 1e-4; // 0.1 rad/s, 10 mrad in all
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert!(s.controller().stiffness_scale() > 0.75, "{}", s.controller().stiffness_scale());
+    assert!(error(&s) > 0.005, "during the ramp the held pose stays: {}", error(&s));
+    // Once the stiffness is 0, the desired pose follows the hand: no error.
+    for _ in 0..1000 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert_eq!(s.controller().stiffness_scale(), 0.0);
+    for _ in 0..50 {
+        krc.q[0] += 0.0002;
+        krc.q[3] -= 0.0002;
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert!(error(&s) < 1e-9, "taught: the desired pose is the measured one: {}", error(&s));
+    // Leaving: the pose the hand left is held, nothing pulls the arm back.
+    s.teach(false, 0.2);
+    s.on_measurement(&krc.msr(), None);
+    assert!(!s.teaching());
+    for _ in 0..300 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    assert_eq!(s.controller().stiffness_scale(), 1.0);
+    assert!(error(&s) < 1e-9, "held where the hand left it: {}", error(&s));
+}
+
+#[test]
+fn the_torque_is_blended_in_and_out_linearly_over_blend_time() {
+    // Standing still, the law's torque is constant: the sent torque is it times the blend.
+    // A second in monitor mode first: the blend counts from the engage, not from 0.
+    let (mut s, mut krc) = (session(), Krc::new());
+    for _ in 0..1000 {
+        s.on_measurement(&krc.msr(), None);
+    }
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    let sent = |s: &mut Session, krc: &mut Krc| {
+        let tau = s.on_measurement(&krc.msr(), None).unwrap().command.add_jnt_trq;
+        tau.iter().map(|t| f64::from(*t).abs()).sum::<f64>()
+    };
+    let engaging: Vec<f64> = (0..700).map(|_| sent(&mut s, &mut krc)).collect();
+    let full = engaging[650];
+    assert!(full > 0.01, "{full}");
+    for (k, tau) in engaging.iter().enumerate().take(500).skip(1) {
+        // Cycle k of engaging is k ms after its first (blend_time 0.5 s).
+        let expected = full * (k as f64 / 500.0);
+        assert!((tau - expected).abs() < 1e-3 * full + 1e-4, "cycle {k}: {tau} vs {expected}");
+    }
+    s.request(Request::Stop);
+    let stopping: Vec<f64> = (0..500).map(|_| sent(&mut s, &mut krc)).collect();
+    for (k, tau) in stopping.iter().enumerate().skip(1) {
+        let expected = full * (1.0 - (k as f64 - 1.0) / 500.0);
+        assert!((tau - expected).abs() < 1e-3 * full + 1e-4, "stopping {k}: {tau} vs {expected}");
+    }
+}
+
+#[test]
+fn a_singular_pose_brakes_at_once_unless_the_damped_fallback_is_configured() {
+    // q4 = 0: the arm stretched, a level singular.
+    for damped in [false, true] {
+        let singularity = Singularity { damped, ..Singularity::default() };
+        let mut s = session_of(|_| {}, singularity);
+        let mut krc = Krc::new();
+        krc.q[3] = 0.0;
+        s.on_measurement(&krc.msr(), None);
+        s.request(Request::Start);
+        s.on_measurement(&krc.msr(), None);
+        krc.state = FriState::Command;
+        for cycle in 0..50 {
+            krc.q[0] += 1e-5; // 10 mrad/s
+            let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+            if damped {
+                assert_eq!(s.fault(), None, "damped: no fault");
+            } else {
+                let Some(Fault::Singular { level, pivot, min_pivot }) = s.fault() else {
+                    panic!("cycle {cycle}: {:?}", s.fault())
+                };
+                assert!(level >= 1 && pivot < min_pivot, "{:?}", s.fault());
+                assert_eq!(s.state(), State::Braking);
+                // From the first singular cycle on: damping only, no torque of the law.
+                assert_damping_only(&s, &cmd, "braking at a singularity");
+            }
+        }
+        if damped {
+            assert_eq!(s.state(), State::Engaging, "the damped fallback holds and blends in");
+        }
+    }
 }
