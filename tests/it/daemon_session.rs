@@ -1013,3 +1013,120 @@ fn a_singular_pose_brakes_at_once_unless_the_damped_fallback_is_configured() {
         }
     }
 }
+
+/// A KRC whose period is 2⁻¹⁰ s: every time on the session's clock is an exact binary
+/// fraction, so a limit can be met to the bit.
+const EXACT_PERIOD: f32 = 0.000_976_562_5;
+
+/// Engages `s` against a KRC reporting [`EXACT_PERIOD`], until Running; the KRC.
+fn running_exact(s: &mut Session) -> Krc {
+    let mut krc = Krc::new();
+    step_exact(s, &mut krc);
+    s.request(Request::Start);
+    krc.state = FriState::Command;
+    for _ in 0..700 {
+        step_exact(s, &mut krc);
+    }
+    assert_eq!(s.state(), State::Running, "{:?}", s.fault());
+    krc
+}
+
+/// One measurement of a KRC reporting [`EXACT_PERIOD`]; its answer.
+fn step_exact(s: &mut Session, krc: &mut Krc) -> fri_protocol::CmdDatagram {
+    let mut msr = krc.msr();
+    msr.interface.desired_msr_sample_time = EXACT_PERIOD;
+    s.on_measurement(&msr, None).unwrap()
+}
+
+#[test]
+fn a_state_exactly_at_a_limit_is_within_it() {
+    let free = |c: &mut SessionConfig| c.velocity_limit = nalgebra::SVector::from_element(1e6);
+    let model_limits = session().controller().model().joints()[3].limits;
+    // Joint 4 exactly at lower + margin, and exactly at upper − margin (the margins chosen
+    // so that the sums are exact: Sterbenz).
+    for (at, lower) in [(-2.04f32, true), (2.04f32, false)] {
+        let q = f64::from(at);
+        let margin = if lower { q - model_limits.lower } else { model_limits.upper - q };
+        let edge = if lower { model_limits.lower + margin } else { model_limits.upper - margin };
+        assert_eq!(edge, q, "the edge is met to the bit");
+        let mut s = session_with(|c| {
+            free(c);
+            c.position_margin = margin;
+        });
+        let mut krc = running_exact(&mut s);
+        krc.q[3] = at;
+        step_exact(&mut s, &mut krc);
+        assert_eq!(s.fault(), None, "q4 = {q} exactly at the margin's edge: within it");
+    }
+    // A velocity exactly at its limit: 2⁻¹⁰ rad in 2⁻¹⁰ s is 1 rad/s.
+    let mut s = session_with(|c| c.velocity_limit = nalgebra::SVector::from_element(1.0));
+    let mut krc = running_exact(&mut s);
+    krc.q[2] += 0.000_976_562_5;
+    step_exact(&mut s, &mut krc);
+    assert_eq!(s.dq()[2], 1.0, "exactly 1 rad/s");
+    assert_eq!(s.fault(), None, "at the velocity limit: within it");
+    // A task error exactly at its bound: the bound read off a twin session without one.
+    let mut twin = session_with(|c| c.task_error_bound = [f64::INFINITY; 7]);
+    let mut krc = running_exact(&mut twin);
+    for _ in 0..20 {
+        krc.q[0] += 1e-4;
+        step_exact(&mut twin, &mut krc);
+    }
+    let e = twin.controller().output.error.rows(0, 3).norm();
+    assert!(e > 1e-4, "{e}");
+    let mut s = session_with(|c| {
+        c.task_error_bound = [f64::INFINITY; 7];
+        c.task_error_bound[0] = e;
+    });
+    let mut krc = running_exact(&mut s);
+    for _ in 0..20 {
+        krc.q[0] += 1e-4;
+        step_exact(&mut s, &mut krc);
+    }
+    assert_eq!(s.controller().output.error.rows(0, 3).norm(), e, "the twin's error");
+    assert_eq!(s.fault(), None, "at the bound: within it");
+}
+
+#[test]
+fn braking_asks_for_fri_stop_exactly_at_brake_time() {
+    // brake_time 0.5 s = 512 periods of 2⁻¹⁰ s.
+    let mut s = session();
+    let mut krc = running_exact(&mut s);
+    krc.quality = Quality::Bad;
+    let cmd = step_exact(&mut s, &mut krc);
+    krc.quality = Quality::Perfect;
+    assert_eq!((s.state(), cmd.krl.int_data[15]), (State::Braking, krl::START));
+    let start = s.time();
+    for k in 1..=512 {
+        let cmd = step_exact(&mut s, &mut krc);
+        let expected = if k < 512 { krl::START } else { krl::STOP };
+        assert_eq!(cmd.krl.int_data[15], expected, "{k} periods ({} s) braking", s.time() - start);
+    }
+    assert_eq!(s.time() - start, 0.5);
+}
+
+#[test]
+fn stopping_asks_for_fri_stop_exactly_at_blend_time() {
+    // blend_time 0.5 s = 512 periods of 2⁻¹⁰ s: friStart before, friStop from then on.
+    let mut s = session();
+    let mut krc = running_exact(&mut s);
+    s.request(Request::Stop);
+    step_exact(&mut s, &mut krc);
+    assert_eq!(s.state(), State::Stopping);
+    for k in 1..=512 {
+        let cmd = step_exact(&mut s, &mut krc);
+        let expected = if k < 512 { krl::START } else { krl::STOP };
+        assert_eq!(cmd.krl.int_data[15], expected, "{k} periods stopping");
+    }
+    // A KRC in MON exactly at blend_time has done the friStop: Monitoring, no fault.
+    let mut s = session();
+    let mut krc = running_exact(&mut s);
+    s.request(Request::Stop);
+    step_exact(&mut s, &mut krc);
+    for _ in 1..512 {
+        step_exact(&mut s, &mut krc);
+    }
+    krc.state = FriState::Monitor;
+    step_exact(&mut s, &mut krc);
+    assert_eq!((s.state(), s.fault()), (State::Monitoring, None), "friStop done at 0.5 s");
+}
