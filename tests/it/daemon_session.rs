@@ -1130,3 +1130,18 @@ fn stopping_asks_for_fri_stop_exactly_at_blend_time() {
     step_exact(&mut s, &mut krc);
     assert_eq!((s.state(), s.fault()), (State::Monitoring, None), "friStop done at 0.5 s");
 }
+
+#[test]
+fn a_jump_of_exactly_silence_timeout_is_a_gap() {
+    // silence_timeout 1 s = 1024 periods of 2⁻¹⁰ s, to the bit: 1024 missed are a gap,
+    // 1025 a restart.
+    for (missed, restart) in [(1024u16, false), (1025, true)] {
+        let (mut s, mut krc) = (session(), Krc::new());
+        step_exact(&mut s, &mut krc);
+        krc.seq = krc.seq.wrapping_add(missed);
+        step_exact(&mut s, &mut krc);
+        let c = s.counters();
+        let expected = if restart { (1, 2, 0) } else { (0, 1, u64::from(missed)) };
+        assert_eq!((c.resynced, c.sessions, c.missed), expected, "{missed}: {c:?}");
+    }
+}
