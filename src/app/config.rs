@@ -27,10 +27,11 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 /// The sections of `lwrd.toml`.
-pub const SECTIONS: [&str; 10] = [
+pub const SECTIONS: [&str; 11] = [
     "controller",
     "model",
     "session",
+    "krl",
     "safety",
     "rt",
     "fri",

@@ -29,8 +29,9 @@
 //! silence_timeout = 1.0              # s without a measurement: the FRI session ends
 //! start_timeout = 10.0               # s in Starting before the start is given up
 //! gravity_compensation = "robot"     # the KRC adds gravity ("robot") or nobody ("none")
-//! strategy_index = 14                # KRL user-data indices of the handshake
-//! command_index = 15
+//!
+//! [krl]
+//! program = "lwrd"                   # the KRL program on the KRC: "lwrd" or "stanford"
 //!
 //! [safety]
 //! torque_limit_fraction = 0.9        # of the URDF effort, saturate
@@ -50,7 +51,7 @@ use crate::control::{
     VelocityEstimator,
 };
 use crate::model::{Model, ModelConfig};
-use fri_protocol::Quality;
+use fri_protocol::{KrlProgram, Quality};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -176,12 +177,6 @@ pub struct SessionSection {
     /// Who compensates gravity.
     #[serde(default = "robot")]
     pub gravity_compensation: GravityCompensation,
-    /// KRL index of the strategy request.
-    #[serde(default = "fourteen")]
-    pub strategy_index: usize,
-    /// KRL index of the start/stop request.
-    #[serde(default = "fifteen")]
-    pub command_index: usize,
 }
 
 fn half() -> f64 {
@@ -193,12 +188,6 @@ fn ten() -> f64 {
 fn robot() -> GravityCompensation {
     GravityCompensation::Robot
 }
-fn fourteen() -> usize {
-    14
-}
-fn fifteen() -> usize {
-    15
-}
 
 impl Default for SessionSection {
     fn default() -> Self {
@@ -207,10 +196,19 @@ impl Default for SessionSection {
             silence_timeout: 1.0,
             start_timeout: 10.0,
             gravity_compensation: robot(),
-            strategy_index: 14,
-            command_index: 15,
         }
     }
+}
+
+/// `[krl]`: the KRL program the KRC runs, whose handshake the daemon speaks
+/// ([`fri_protocol::krl`] has each program's table).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct KrlSection {
+    /// `"lwrd"` (`config/krl/lwrd.src`) or `"stanford"` (the Stanford FRI-Library's
+    /// `FRIControl.src`).
+    #[serde(default)]
+    pub program: KrlProgram,
 }
 
 /// `[safety]`.
@@ -284,6 +282,9 @@ pub struct DaemonConfig {
     /// `[session]`.
     #[serde(default)]
     pub session: SessionSection,
+    /// `[krl]`: the KRL program on the KRC.
+    #[serde(default)]
+    pub krl: KrlSection,
     /// `[safety]`.
     #[serde(default)]
     pub safety: SafetySection,
@@ -476,21 +477,6 @@ impl DaemonConfig {
                 &format!("must be in [0, {MAX_POSITION_MARGIN}] [rad]"),
             ));
         }
-        for (key, i) in [
-            ("session.strategy_index", s.strategy_index),
-            ("session.command_index", s.command_index),
-        ] {
-            if i >= fri_protocol::USER_DATA_SIZE {
-                return Err(value(key, i, "KRL user-data indices run from 0 to 15"));
-            }
-        }
-        if s.strategy_index == s.command_index {
-            return Err(value(
-                "session.command_index",
-                s.command_index,
-                "must differ from session.strategy_index",
-            ));
-        }
         let levels = controller.hierarchy().levels().len();
         let mut bounds = [f64::INFINITY; N];
         if !f.task_error_bound.is_empty() {
@@ -533,8 +519,7 @@ impl DaemonConfig {
             start_timeout: s.start_timeout,
             min_quality,
             gravity_compensation: s.gravity_compensation,
-            strategy_index: s.strategy_index,
-            command_index: s.command_index,
+            program: self.krl.program,
         };
         Ok((model, super::Session::new(session, controller, velocity)))
     }

@@ -489,7 +489,9 @@ pub fn run(
         }
         if shutdown {
             match session.state() {
-                State::Waiting | State::Monitoring | State::Faulted => break Exit::Shutdown,
+                State::Waiting | State::Monitoring | State::Faulted | State::Closing => {
+                    break Exit::Shutdown;
+                }
                 State::Engaging | State::Running => session.request(Request::Stop),
                 State::Starting => session.request(Request::Stop),
                 State::Stopping | State::Braking => {}
@@ -647,7 +649,7 @@ pub fn run(
 ///
 /// # Real-time
 /// As [`run`].
-pub fn echo(mut socket: FriSocket, mut end: LoopEnd, strategy_index: usize) -> Exit {
+pub fn echo(mut socket: FriSocket, mut end: LoopEnd) -> Exit {
     let mut buf = [0u8; 2048];
     let mut out = [0u8; CMD_SIZE];
     let mut status = Status::initial(Duration::from_millis(1));
@@ -666,7 +668,7 @@ pub fn echo(mut socket: FriSocket, mut end: LoopEnd, strategy_index: usize) -> E
             continue;
         };
         let decoded = Instant::now();
-        let cmd = mirrored_reply(&mut send, &msr, strategy_index);
+        let cmd = mirrored_reply(&mut send, &msr);
         cmd.encode(&mut out);
         let compute_end = Instant::now();
         if socket.send_to(&out, received.from).is_err() {

@@ -154,10 +154,9 @@ impl Daemon {
         let (end, host) =
             rt::rt_channels(&config.rt.queues, &Status::initial(Duration::from_millis(1)))?;
         let (fault_in, faults) = cycle::fault_channel();
-        let strategy_index = config.session.strategy_index;
         let thread = rt::spawn("lwrd-rt", &config.rt, move || {
             if echo {
-                cycle::echo(socket, end, strategy_index)
+                cycle::echo(socket, end)
             } else {
                 cycle::run(socket, session, end, fault_in, rt_model)
             }

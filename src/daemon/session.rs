@@ -8,6 +8,8 @@
 //!    │                  │    └──────────── Stopping ◀──stop── Running ◀──────────┘
 //!    │                  │                      (blend out, friStop)
 //!  (silence_timeout)    └── recover ── Faulted ◀── Braking ◀── any fault
+//!    ▲
+//!    └── friClose (OFF) or silence ── Closing ◀──close── Monitoring, Faulted
 //! ```
 //!
 //! - **One FRI session at a time**: it begins with the first valid measurement and ends
@@ -30,9 +32,12 @@
 //!   and damping sent as zero. `jntPos` mirrors the KRC: `cmdJntPos + cmdJntPosFriOffset`
 //!   in MON or with drives off, `msrJntPos` in CMD (so the KRC's interpolator and speed
 //!   limit see no deviation). `addJntTrq` is zero except in CMD with drives on.
-//! - **Handshake** through the KRL user data (the FRI-Library convention, the same as the
-//!   simulated peer's): `intData[14]` = strategy 30, `intData[15]` = 10 to ask for
-//!   `friStart`, 20 for `friStop`; the KRL program reports the interface state itself.
+//! - **Handshake** through the KRL user data, as the KRL program on the KRC expects it
+//!   (`session.program`, [`fri_protocol::krl`]: lwrd's own or the Stanford FRI-Library's):
+//!   `intData[14]` = strategy 30, `intData[15]` = 10 to ask for `friStart`, 20 for
+//!   `friStop`, the program's close request in `Closing`. The interface state is read from
+//!   the measurement itself; the program's status only where the Stanford program needs it
+//!   (a start after a fall-back first asks for `friStop` until its status is back to 10).
 //! - **Engaging**: the desired values are latched at the pose where CMD begins and the
 //!   torque is blended in over `blend_time`, so nothing jumps. **Stopping** blends it out
 //!   before asking for `friStop`.
@@ -62,8 +67,8 @@ use crate::control::Gains;
 use crate::control::{Controller, Desired, VelocityEstimator};
 use crate::trajectory::Plan;
 use fri_protocol::{
-    CmdDatagram, CommandData, CommandFlags, FriState, KrlData, MsrDatagram, Quality, SendCounter,
-    SeqEvent, SeqTracker,
+    CmdDatagram, CommandData, CommandFlags, FriState, KrlData, KrlProgram, MsrDatagram, Quality,
+    SendCounter, SeqEvent, SeqTracker, krl,
 };
 use nalgebra::SVector;
 use std::time::Instant;
@@ -104,6 +109,9 @@ pub enum State {
     Braking,
     /// After a fault: no motion until recovered.
     Faulted,
+    /// The KRL program asked to close FRI and end (`friClose`); the FRI session ends with
+    /// it.
+    Closing,
 }
 
 /// Why the session stopped the robot. `Copy`, numbers only.
@@ -172,7 +180,8 @@ pub enum Fault {
         state: FriState,
         /// Its drive power bits.
         power: u16,
-        /// The KRL program's error code (`msr.krl.intData[strategy_index]`, 0: none).
+        /// The KRL program's error code (lwrd's program: `msr.krl.intData[14]`; 0: none, and
+        /// always 0 for the Stanford program, which reports none).
         code: i32,
     },
     /// No measurement for longer than `max_missed` periods while commanding (wall clock):
@@ -270,6 +279,9 @@ fn krl_code(code: i32) -> String {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum Cancel {
+    /// The FRI session ended: the KRL program closed FRI (`friClose`) as asked.
+    #[error("the KRL program closed FRI (friClose) as asked: its FRI session ended")]
+    Closed,
     /// The FRI session ended: no measurement for `session.silence_timeout`.
     #[error(
         "the robot fell silent for {silent_ms:.0} ms (session.silence_timeout): its FRI session ended"
@@ -301,7 +313,7 @@ pub enum Cancel {
         quality: Quality,
         /// The drive power bits last reported.
         power: u16,
-        /// The KRL program's code (`msr.krl.intData[strategy_index]`, 0: none).
+        /// The KRL program's code (lwrd's program: `msr.krl.intData[14]`; 0: none).
         code: i32,
     },
 }
@@ -340,6 +352,9 @@ pub enum Request {
     Stop,
     /// Leave `Faulted` (back to `Monitoring`).
     Recover,
+    /// Ask the KRL program to close FRI and end (from `Monitoring` or `Faulted`); `Stop`
+    /// withdraws it while the program has not closed yet.
+    Close,
 }
 
 /// Who compensates gravity.
@@ -383,10 +398,8 @@ pub struct SessionConfig {
     pub min_quality: Quality,
     /// Who compensates gravity.
     pub gravity_compensation: GravityCompensation,
-    /// KRL user-data index of the strategy request (remote → KRL).
-    pub strategy_index: usize,
-    /// KRL user-data index of the start/stop request (remote → KRL).
-    pub command_index: usize,
+    /// The KRL program on the KRC, whose handshake the session speaks.
+    pub program: KrlProgram,
 }
 
 impl SessionConfig {
@@ -394,7 +407,7 @@ impl SessionConfig {
     /// to 90 % of the URDF effort and to 10 N·m per millisecond, faults at 0.05 rad from a
     /// position limit, at the URDF velocity limit, after 3 missing measurements, below OK;
     /// no task-error bound; the session ends after 1 s of silence, a start gives up after
-    /// 10 s; the robot compensates gravity; the FRI-Library handshake indices.
+    /// 10 s; the robot compensates gravity; lwrd's KRL program.
     pub fn defaults(model: &crate::model::Model<N>) -> Self {
         Self {
             blend_time: 0.5,
@@ -410,20 +423,9 @@ impl SessionConfig {
             start_timeout: 10.0,
             min_quality: Quality::Ok,
             gravity_compensation: GravityCompensation::Robot,
-            strategy_index: 14,
-            command_index: 15,
+            program: KrlProgram::Lwrd,
         }
     }
-}
-
-/// The KRL request codes of the handshake.
-pub mod krl {
-    /// Joint impedance, the strategy torque control runs in.
-    pub const STRATEGY_JOINT_IMPEDANCE: i32 = 30;
-    /// Ask for `friStart`.
-    pub const START: i32 = 10;
-    /// Ask for `friStop`.
-    pub const STOP: i32 = 20;
 }
 
 /// How far behind the newest a datagram may be and still count as overtaken on the way
@@ -457,19 +459,15 @@ pub struct Counters {
 }
 
 /// The answer of a cycle that commands nothing: the reply header (`send`'s count), joint
-/// impedance with no added torque, the joint-impedance strategy in KRL integer
-/// `strategy_index`, `jntPos` mirroring the KRC (what monitor mode requires).
-pub(super) fn mirrored_reply(
-    send: &mut SendCounter,
-    msr: &MsrDatagram,
-    strategy_index: usize,
-) -> CmdDatagram {
+/// impedance with no added torque, the joint-impedance strategy for the KRL program,
+/// `jntPos` mirroring the KRC (what monitor mode requires).
+pub(super) fn mirrored_reply(send: &mut SendCounter, msr: &MsrDatagram) -> CmdDatagram {
     let mut cmd = CmdDatagram {
         header: send.reply_header(&msr.header),
         krl: KrlData::default(),
         command: CommandData { flags: CommandFlags::JOINT_IMPEDANCE, ..CommandData::default() },
     };
-    cmd.krl.int_data[strategy_index] = krl::STRATEGY_JOINT_IMPEDANCE;
+    cmd.krl.int_data[krl::STRATEGY_INDEX] = krl::STRATEGY_JOINT_IMPEDANCE;
     cmd.command.jnt_pos = msr.data.mirror_jnt_pos();
     cmd
 }
@@ -507,6 +505,9 @@ pub struct Session {
     started: bool,
     /// The sequence gap of the last answered measurement.
     last_gap: u32,
+    /// In `Starting`: `friStart` has been asked for (before, a Stanford program still
+    /// reporting its last start is asked for `friStop`).
+    start_asked: bool,
     /// When the law ran in the last cycle (start, end), if it did: its errors are
     /// current, and the loop's cycle record times it.
     law_span: Option<(Instant, Instant)>,
@@ -555,6 +556,7 @@ impl Session {
             linked: false,
             started: false,
             last_gap: 0,
+            start_asked: false,
             law_span: None,
             law_inputs: LawInputs::default(),
         }
@@ -806,6 +808,7 @@ impl Session {
     fn enter(&mut self, state: State, now: f64) {
         self.state = state;
         self.since = now;
+        self.start_asked = false;
         if state != State::Running {
             // Teaching is a way of running; the stiffness stays where it is (a disengage
             // blends out from it) until the next engage.
@@ -881,14 +884,14 @@ impl Session {
         let mut cmd = self.reply(msr);
         let in_cmd = msr.interface.state == FriState::Command && msr.robot.is_powered();
         if let Err(bad) = finite {
-            return Some(self.answer_non_finite(cmd, bad, now, in_cmd));
+            return Some(self.answer_non_finite(cmd, msr, bad, now, in_cmd));
         }
         let q = Joints::from_fn(|k, _| f64::from(msr.data.msr_jnt_pos[k]));
         let dq = self.velocity.update(&q, dt);
         self.take_request(was_waiting, now);
         self.follow_krc(msr, &q, now, in_cmd);
         // Start/stop requests to the KRL program.
-        cmd.krl.int_data[self.config.command_index] = self.krl_request(now, in_cmd);
+        cmd.krl.int_data[krl::REQUEST_INDEX] = self.krl_request(&msr.krl, now, in_cmd);
         let mut tau_cmd = Joints::zeros();
         if in_cmd && self.commanding() {
             cmd.command.jnt_pos = msr.data.msr_jnt_pos;
@@ -963,7 +966,7 @@ impl Session {
     /// The reply's fixed part: the header, joint impedance with added torque, the strategy
     /// for the KRL program, `jntPos` mirroring the KRC.
     fn reply(&mut self, msr: &MsrDatagram) -> CmdDatagram {
-        mirrored_reply(&mut self.send, msr, self.config.strategy_index)
+        mirrored_reply(&mut self.send, msr)
     }
 
     /// A non-finite measurement in an FRI session: rejected, a fault; the answer carries
@@ -971,6 +974,7 @@ impl Session {
     fn answer_non_finite(
         &mut self,
         mut cmd: CmdDatagram,
+        msr: &MsrDatagram,
         bad: fri_protocol::NonFinite,
         now: f64,
         in_cmd: bool,
@@ -986,7 +990,7 @@ impl Session {
         if cmd.command.check_finite().is_err() {
             cmd.command.jnt_pos = [0.0; 7];
         }
-        cmd.krl.int_data[self.config.command_index] = self.krl_request(now, in_cmd);
+        cmd.krl.int_data[krl::REQUEST_INDEX] = self.krl_request(&msr.krl, now, in_cmd);
         self.finish(cmd, now, Joints::zeros())
     }
 
@@ -1002,6 +1006,10 @@ impl Session {
             (Request::Recover, State::Faulted) => {
                 self.fault = None;
                 Some(State::Monitoring)
+            }
+            (Request::Close, State::Monitoring | State::Faulted) => Some(State::Closing),
+            (Request::Stop, State::Closing) => {
+                Some(if self.fault.is_some() { State::Faulted } else { State::Monitoring })
             }
             _ => None,
         };
@@ -1034,7 +1042,7 @@ impl Session {
                     state: msr.interface.state,
                     quality: msr.interface.quality,
                     power: msr.robot.power,
-                    code: msr.krl.int_data[self.config.strategy_index],
+                    code: self.config.program.error_code(&msr.krl).unwrap_or(0),
                 };
                 self.settle(Request::Start, Outcome::Cancelled(why));
                 self.enter(State::Monitoring, now);
@@ -1047,12 +1055,17 @@ impl Session {
                 let fault = Fault::KrcLeftCommand {
                     state: msr.interface.state,
                     power: msr.robot.power,
-                    code: msr.krl.int_data[self.config.strategy_index],
+                    code: self.config.program.error_code(&msr.krl).unwrap_or(0),
                 };
                 self.fail(fault, now);
             }
             // Nothing to brake with outside CMD: the KRC holds the robot itself.
             State::Braking if !in_cmd => self.enter(State::Faulted, now),
+            // friClose: the FRI session is over (the silence after it would end it too).
+            State::Closing if msr.interface.state == FriState::Off => {
+                // Not commanding: the fault is never recorded.
+                self.end_link(Cancel::Closed, Fault::LinkLost { silent_ms: 0.0, allowed: 0 });
+            }
             // Back in CMD after the link was lost: brake, then friStop.
             State::Faulted if in_cmd && self.fault.is_some() => self.enter(State::Braking, now),
             _ => {}
@@ -1124,15 +1137,29 @@ impl Session {
         }
     }
 
-    /// The start/stop request to the KRL program in this state: `friStart` while starting
-    /// and commanding (and braking in CMD, for `brake_time`), `friStop` otherwise.
-    fn krl_request(&self, now: f64, in_cmd: bool) -> i32 {
+    /// The request to the KRL program in this state: `friStart` while starting and
+    /// commanding (and braking in CMD, for `brake_time`), the program's close request while
+    /// closing, `friStop` otherwise. A start asks for `friStop` first while the Stanford
+    /// program still reports the start before (its status 20 outlives a fall-back).
+    fn krl_request(&mut self, msr_krl: &KrlData, now: f64, in_cmd: bool) -> i32 {
         match self.state {
-            State::Starting | State::Engaging | State::Running => krl::START,
-            State::Stopping if now - self.since >= self.config.blend_time => krl::STOP,
-            State::Stopping => krl::START,
-            State::Braking if in_cmd && now - self.since < self.config.brake_time => krl::START,
-            _ => krl::STOP,
+            State::Starting
+                if !self.start_asked && self.config.program.start_needs_stop(msr_krl) =>
+            {
+                krl::REQUEST_STOP
+            }
+            State::Starting => {
+                self.start_asked = true;
+                krl::REQUEST_START
+            }
+            State::Engaging | State::Running => krl::REQUEST_START,
+            State::Stopping if now - self.since >= self.config.blend_time => krl::REQUEST_STOP,
+            State::Stopping => krl::REQUEST_START,
+            State::Braking if in_cmd && now - self.since < self.config.brake_time => {
+                krl::REQUEST_START
+            }
+            State::Closing => self.config.program.close_request(msr_krl),
+            _ => krl::REQUEST_STOP,
         }
     }
 

@@ -915,6 +915,7 @@ fn last_request_json(last: crate::daemon::LastRequest) -> Value {
         Request::Start => "engage",
         Request::Stop => "disengage",
         Request::Recover => "recover",
+        Request::Close => "close",
     };
     let (outcome, state, reason) = match last.outcome {
         Outcome::Queued => ("queued", None, None),

@@ -462,6 +462,7 @@ pub fn state_name(state: State) -> &'static str {
         State::Stopping => "Stopping",
         State::Braking => "Braking",
         State::Faulted => "Faulted",
+        State::Closing => "Closing",
     }
 }
 
@@ -487,6 +488,7 @@ fn request_name(request: Request) -> &'static str {
         Request::Start => "Start",
         Request::Stop => "Stop",
         Request::Recover => "Recover",
+        Request::Close => "Close",
     }
 }
 

@@ -153,8 +153,9 @@ pub struct PeerConfig {
     pub remote: SocketAddr,
     /// The peer's own socket.
     pub local: SocketAddr,
-    /// The FRI period \[ms\] (`friOpen` argument), 1..=100.
-    pub period_ms: u32,
+    /// The FRI period \[ms\] (`friOpen` argument), 1..=100; `None`: the period the KRL
+    /// program opens FRI with (`krc.handshake.program`: lwrd's 1 ms, Stanford's 2 ms).
+    pub period_ms: Option<u32>,
     /// The clock.
     pub clock: Clock,
     /// Lockstep and paced: the longest wall-clock wait for an answer \[ms\],
@@ -175,7 +176,7 @@ impl Default for PeerConfig {
         Self {
             remote: SocketAddr::from(([127, 0, 0, 1], fri_protocol::DEFAULT_PORT)),
             local: SocketAddr::from(([127, 0, 0, 1], 0)),
-            period_ms: 1,
+            period_ms: None,
             clock: Clock::Realtime,
             timeout_ms: 100,
             cycles: None,
@@ -436,7 +437,7 @@ impl SimConfig {
             p.local = v;
         }
         if let Some(v) = o.period_ms {
-            p.period_ms = v;
+            p.period_ms = Some(v);
         }
         if let Some(v) = o.clock {
             p.clock = v;
@@ -507,14 +508,23 @@ impl SimConfig {
         }
     }
 
+    /// The FRI period \[ms\]: `peer.period_ms`, or the KRL program's `friOpen` period.
+    pub fn period_ms(&self) -> u32 {
+        self.peer.period_ms.unwrap_or_else(|| self.krc.handshake.program.period_ms())
+    }
+
     /// Checks the peer's own settings (the rest is checked as it is built).
     ///
     /// # Errors
     /// [`PeerError::BadSetting`] naming the key and the value.
     pub fn validate(&self) -> Result<(), PeerError> {
         let p = &self.peer;
-        if !(1..=100).contains(&p.period_ms) {
-            return Err(bad("peer.period_ms", p.period_ms, "must be 1..=100 (the friOpen period)"));
+        if !(1..=100).contains(&self.period_ms()) {
+            return Err(bad(
+                "peer.period_ms",
+                self.period_ms(),
+                "must be 1..=100 (the friOpen period)",
+            ));
         }
         if !(1..=MAX_TIMEOUT_MS).contains(&p.timeout_ms) {
             return Err(bad(
@@ -626,7 +636,7 @@ impl SimConfig {
             quantum: self.sensor.quantum,
             seed: self.sensor.seed.unwrap_or(self.peer.seed),
         })?;
-        Ok(Krc::new(&self.krc, self.peer.period_ms, plant, krc_model, sensor)?)
+        Ok(Krc::new(&self.krc, self.period_ms(), plant, krc_model, sensor)?)
     }
 }
 
@@ -1091,7 +1101,7 @@ impl Peer {
             format_args!(
                 "sim-peer: {:?} clock, period {} ms, {} -> {}, strategy {:?}",
                 self.config.clock,
-                self.config.period_ms,
+                self.krc.period_ms(),
                 self.local_addr()?,
                 self.config.remote,
                 self.krc.strategy()
@@ -1124,7 +1134,7 @@ impl Peer {
     fn run_lockstep(&mut self, stop: &AtomicBool, paced: Option<Instant>) -> Result<(), PeerError> {
         let period = self.krc.period();
         let timeout = Duration::from_millis(u64::from(self.config.timeout_ms));
-        let mut pace = paced.map(|start| Pace::new(start, self.krc.cycle(), self.config.period_ms));
+        let mut pace = paced.map(|start| Pace::new(start, self.krc.cycle(), self.krc.period_ms()));
         let mut buf = [0u8; 2048];
         // The newest measurement put on the wire (its own sequence number), and the last one
         // built: a remote answers measurements newer than all before (the daemon ignores
@@ -1200,7 +1210,7 @@ impl Peer {
     }
 
     fn run_realtime(&mut self, stop: &AtomicBool, start: Instant) -> Result<(), PeerError> {
-        let period = Duration::from_micros(u64::from(self.config.period_ms) * 1000);
+        let period = Duration::from_micros(u64::from(self.krc.period_ms()) * 1000);
         let secs = |at: Instant| at.saturating_duration_since(start).as_secs_f64();
         let mut buf = [0u8; 2048];
         // The schedule: cycle `first_cycle` starts at `anchor`.

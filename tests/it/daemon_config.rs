@@ -92,10 +92,8 @@ fn bad_values_are_refused_with_their_key() {
     for (name, line, message) in safety {
         assert_eq!(build(name, &format!("{BASE}[safety]\n{line}\n")).unwrap_err(), message);
     }
-    let err = build("index", &format!("{BASE}[session]\ncommand_index = 16\n")).unwrap_err();
-    assert_eq!(err, "session.command_index = 16: KRL user-data indices run from 0 to 15");
-    let err = build("same", &format!("{BASE}[session]\ncommand_index = 14\n")).unwrap_err();
-    assert_eq!(err, "session.command_index = 14: must differ from session.strategy_index");
+    let err = build("program", &format!("{BASE}[krl]\nprogram = \"kuka\"\n")).unwrap_err();
+    assert!(err.contains("unknown variant `kuka`") && err.contains("lwrd"), "{err}");
     for (key, v) in [
         ("silence_timeout", "0.001"),
         ("silence_timeout", "61.0"),

@@ -100,7 +100,7 @@ fn a_start_the_krc_never_grants_gives_up_after_start_timeout() {
     assert_eq!(k.krc.state(), FriState::Monitor);
     assert!(s.fault.is_none());
     let answer = k.answers_seen.last().unwrap();
-    assert_eq!(answer.krl.int_data[15], lwrd::daemon::krl::STOP, "the start withdrawn");
+    assert_eq!(answer.krl.int_data[15], fri_protocol::krl::REQUEST_STOP, "the start withdrawn");
 }
 
 /// Cycles `n` times; panics if the session ever engages.

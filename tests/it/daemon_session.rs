@@ -3,9 +3,10 @@
 //! through the KRL user data, the blend-in, and the fault path.
 
 use crate::common::repo_path;
+use fri_protocol::krl;
 use fri_protocol::{CommandFlags, FriState, MsrDatagram, Quality};
 use lwrd::control::{Controller, Hierarchy, HierarchyConfig, Law, Singularity, VelocityEstimator};
-use lwrd::daemon::{Fault, Request, Session, SessionConfig, State, krl};
+use lwrd::daemon::{Fault, Request, Session, SessionConfig, State};
 use lwrd::model::{Model, ModelConfig};
 
 fn session() -> Session {
@@ -70,7 +71,7 @@ fn monitor_mode_mirrors_and_sends_no_torque() {
         assert_eq!(cmd.command.add_jnt_trq, [0.0; 7]);
         assert_eq!(cmd.command.jnt_stiffness, [0.0; 7]);
         assert_eq!(cmd.krl.int_data[14], krl::STRATEGY_JOINT_IMPEDANCE);
-        assert_eq!(cmd.krl.int_data[15], krl::STOP, "no start requested");
+        assert_eq!(cmd.krl.int_data[15], krl::REQUEST_STOP, "no start requested");
     }
     assert_eq!(s.state(), State::Monitoring);
     // A duplicate is not answered.
@@ -87,7 +88,7 @@ fn start_engage_run_and_stop() {
     s.request(Request::Start);
     let cmd = step(&mut s, &mut krc);
     assert_eq!(s.state(), State::Starting);
-    assert_eq!(cmd.krl.int_data[15], krl::START, "friStart requested through the KRL data");
+    assert_eq!(cmd.krl.int_data[15], krl::REQUEST_START, "friStart requested through the KRL data");
     assert_eq!(cmd.command.add_jnt_trq, [0.0; 7], "no torque before CMD");
     // The KRL program switches to CMD: engage, blend in from zero.
     krc.state = FriState::Command;
@@ -124,7 +125,7 @@ fn start_engage_run_and_stop() {
     let mut requested_stop = false;
     for _ in 0..600 {
         let cmd = step(&mut s, &mut krc);
-        requested_stop |= cmd.krl.int_data[15] == krl::STOP;
+        requested_stop |= cmd.krl.int_data[15] == krl::REQUEST_STOP;
         if requested_stop {
             krc.state = FriState::Monitor;
         }
@@ -155,7 +156,7 @@ fn faults_brake_then_refuse_motion_until_recovered() {
     let mut asked_stop = false;
     for _ in 0..700 {
         let cmd = s.on_measurement(&krc.msr(), None).unwrap();
-        if cmd.krl.int_data[15] == krl::STOP {
+        if cmd.krl.int_data[15] == krl::REQUEST_STOP {
             asked_stop = true;
             krc.state = FriState::Monitor;
         }
@@ -275,7 +276,7 @@ fn the_answer_to_a_non_finite_measurement_carries_the_krl_request() {
     bad.data.gravity[1] = f32::NAN;
     let cmd = s.on_measurement(&bad, None).unwrap();
     assert_eq!(s.state(), State::Braking);
-    assert_eq!(cmd.krl.int_data[15], krl::START, "friStart kept while braking in CMD");
+    assert_eq!(cmd.krl.int_data[15], krl::REQUEST_START, "friStart kept while braking in CMD");
     assert_eq!(cmd.krl.int_data[14], krl::STRATEGY_JOINT_IMPEDANCE);
     // Monitoring: nothing to brake; the answer asks for friStop (20).
     let (mut s, mut krc) = (session(), Krc::new());
@@ -285,7 +286,7 @@ fn the_answer_to_a_non_finite_measurement_carries_the_krl_request() {
     let mut bad = krc.msr();
     bad.data.msr_jnt_pos[0] = f32::INFINITY;
     let cmd = s.on_measurement(&bad, None).unwrap();
-    assert_eq!(cmd.krl.int_data[15], krl::STOP);
+    assert_eq!(cmd.krl.int_data[15], krl::REQUEST_STOP);
     assert_eq!(s.state(), State::Faulted, "outside CMD the KRC holds the robot itself");
     assert_eq!(s.counters().rejected, 1, "the datagram counted as rejected");
 }
@@ -394,7 +395,7 @@ fn rehearsing_the_law_between_measurements_changes_no_answer() {
         assert!(x == y, "cycle {cycle}: the answers differ");
         let (p, r) = (&plain.controller().output, &rehearsed.controller().output);
         assert_eq!(format!("{p:?}"), format!("{r:?}"), "cycle {cycle}: the controllers differ");
-        if got.krl.int_data[15] == krl::STOP && cycle > 1200 {
+        if got.krl.int_data[15] == krl::REQUEST_STOP && cycle > 1200 {
             (a.state, b.state) = (FriState::Monitor, FriState::Monitor);
         }
     }
@@ -467,7 +468,7 @@ fn a_fault_while_teaching_ends_it_brakes_and_the_next_engage_is_at_full_stiffnes
     assert!(matches!(s.fault(), Some(Fault::VelocityLimit { joint: 5, .. })), "{:?}", s.fault());
     assert_eq!(s.state(), State::Braking);
     assert!(!s.teaching(), "the fault ended the teaching");
-    assert_eq!(cmd.krl.int_data[15], krl::START, "braking keeps the KRC in CMD");
+    assert_eq!(cmd.krl.int_data[15], krl::REQUEST_START, "braking keeps the KRC in CMD");
     for cycle in 0..700 {
         krc.q[5] += 1e-5;
         let in_cmd = krc.state == FriState::Command;
@@ -475,7 +476,7 @@ fn a_fault_while_teaching_ends_it_brakes_and_the_next_engage_is_at_full_stiffnes
         if cycle >= 5 && in_cmd {
             assert_damping_only(&s, &cmd, "braking a taught arm");
         }
-        if cmd.krl.int_data[15] == krl::STOP {
+        if cmd.krl.int_data[15] == krl::REQUEST_STOP {
             krc.state = FriState::Monitor;
         }
     }
@@ -642,7 +643,7 @@ fn a_krc_that_ignores_fri_stop_is_braked_until_it_leaves_cmd() {
         krc.q[2] += 1e-5; // 10 mrad/s: the damping shows
         let cmd = s.on_measurement(&krc.msr(), None).unwrap();
         let elapsed = s.time() - start;
-        let expected = if elapsed < 0.5 { krl::START } else { krl::STOP };
+        let expected = if elapsed < 0.5 { krl::REQUEST_START } else { krl::REQUEST_STOP };
         assert_eq!(cmd.krl.int_data[15], expected, "at {elapsed} s of braking");
         assert_eq!(s.state(), State::Braking, "cycle {cycle}: braking while the KRC is in CMD");
         if cycle >= 5 {
@@ -666,7 +667,7 @@ fn a_daemon_that_starts_while_the_krc_is_in_cmd_sends_no_torque_and_asks_for_fri
         assert_eq!(s.state(), State::Monitoring);
         assert_eq!(cmd.command.add_jnt_trq, [0.0; 7], "no torque before an engage");
         assert_eq!(cmd.command.jnt_pos, msr.data.mirror_jnt_pos(), "mirrored");
-        assert_eq!(cmd.krl.int_data[15], krl::STOP, "friStop asked for");
+        assert_eq!(cmd.krl.int_data[15], krl::REQUEST_STOP, "friStop asked for");
     }
     assert_eq!(s.fault(), None);
     // An engage then starts from the pose, blended in from zero.
@@ -829,7 +830,7 @@ fn a_stop_while_starting_withdraws_the_start() {
     let cmd = s.on_measurement(&krc.msr(), None).unwrap();
     assert_eq!(s.state(), State::Monitoring);
     assert_eq!(s.last_request().unwrap().outcome, Outcome::Accepted);
-    assert_eq!(cmd.krl.int_data[15], krl::STOP, "friStart withdrawn");
+    assert_eq!(cmd.krl.int_data[15], krl::REQUEST_STOP, "friStart withdrawn");
 }
 
 #[test]
@@ -856,7 +857,7 @@ fn a_start_the_krc_never_grants_is_given_up_after_start_timeout() {
     };
     assert!((499..=501).contains(&waited), "given up after {waited} cycles, not 0.5 s");
     assert_eq!(s.state(), State::Monitoring);
-    assert_eq!(cmd.krl.int_data[15], krl::STOP);
+    assert_eq!(cmd.krl.int_data[15], krl::REQUEST_STOP);
     let last = s.last_request().unwrap();
     let Outcome::Cancelled(Cancel::StartTimeout { seconds, state, power, code, .. }) = last.outcome
     else {
@@ -877,7 +878,7 @@ fn a_stop_blends_out_and_waits_in_stopping_until_the_krc_is_in_mon() {
     }
     let cmd = s.on_measurement(&krc.msr(), None).unwrap();
     assert_eq!(s.state(), State::Stopping, "the KRC is still in CMD");
-    assert_eq!(cmd.krl.int_data[15], krl::STOP);
+    assert_eq!(cmd.krl.int_data[15], krl::REQUEST_STOP);
     assert_eq!(cmd.command.add_jnt_trq, [0.0; 7], "blended out");
     krc.state = FriState::Monitor;
     s.on_measurement(&krc.msr(), None);
@@ -902,7 +903,7 @@ fn a_robot_back_in_cmd_after_a_lost_link_is_braked_then_stopped() {
                 assert_damping_only(&s, &cmd, "braking after the link came back");
             }
         }
-        if cmd.krl.int_data[15] == krl::STOP && asked_stop_at.is_none() {
+        if cmd.krl.int_data[15] == krl::REQUEST_STOP && asked_stop_at.is_none() {
             asked_stop_at = Some(cycle);
             krc.state = FriState::Monitor;
         }
@@ -1095,11 +1096,11 @@ fn braking_asks_for_fri_stop_exactly_at_brake_time() {
     krc.quality = Quality::Bad;
     let cmd = step_exact(&mut s, &mut krc);
     krc.quality = Quality::Perfect;
-    assert_eq!((s.state(), cmd.krl.int_data[15]), (State::Braking, krl::START));
+    assert_eq!((s.state(), cmd.krl.int_data[15]), (State::Braking, krl::REQUEST_START));
     let start = s.time();
     for k in 1..=512 {
         let cmd = step_exact(&mut s, &mut krc);
-        let expected = if k < 512 { krl::START } else { krl::STOP };
+        let expected = if k < 512 { krl::REQUEST_START } else { krl::REQUEST_STOP };
         assert_eq!(cmd.krl.int_data[15], expected, "{k} periods ({} s) braking", s.time() - start);
     }
     assert_eq!(s.time() - start, 0.5);
@@ -1115,7 +1116,7 @@ fn stopping_asks_for_fri_stop_exactly_at_blend_time() {
     assert_eq!(s.state(), State::Stopping);
     for k in 1..=512 {
         let cmd = step_exact(&mut s, &mut krc);
-        let expected = if k < 512 { krl::START } else { krl::STOP };
+        let expected = if k < 512 { krl::REQUEST_START } else { krl::REQUEST_STOP };
         assert_eq!(cmd.krl.int_data[15], expected, "{k} periods stopping");
     }
     // A KRC in MON exactly at blend_time has done the friStop: Monitoring, no fault.

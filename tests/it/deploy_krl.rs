@@ -10,8 +10,8 @@
 //! KRC's, the port is the daemon's, and its blocks are balanced.
 
 use crate::common::repo_path;
-use lwrd::daemon::{SessionSection, krl};
-use lwrd::sim::krc::{self, Check, HandshakeConfig, QualityLevel};
+use fri_protocol::{KrlProgram, krl};
+use lwrd::sim::krc::{Check, HandshakeConfig, QualityLevel};
 use lwrd::sim::peer::SimConfig;
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -404,50 +404,48 @@ fn message_texts_fit_the_message_key() {
 
 #[test]
 fn handshake_numbers_are_the_daemons_and_the_simulated_krcs() {
+    // Both sides take the handshake from one table (fri-protocol's krl module): the daemon
+    // sends its requests from it and the simulated KRL program answers from it.
     let n = integers();
     let get = |name: &str| *n.get(name).unwrap_or_else(|| panic!("lwrd.dat lacks {name}"));
-    // What the daemon sends (src/daemon/session.rs, mod krl).
     assert_eq!(get("LWRD_STRAT_JOINT_IMP"), i64::from(krl::STRATEGY_JOINT_IMPEDANCE));
-    assert_eq!(get("LWRD_REQUEST_START"), i64::from(krl::START));
-    assert_eq!(get("LWRD_REQUEST_STOP"), i64::from(krl::STOP));
-    // The rest of the protocol, as the simulated KRL program has it (src/sim/krc).
-    assert_eq!(get("LWRD_REQUEST_START"), i64::from(krc::REQUEST_START));
-    assert_eq!(get("LWRD_REQUEST_STOP"), i64::from(krc::REQUEST_STOP));
-    assert_eq!(get("LWRD_REQUEST_CLOSE"), i64::from(krc::REQUEST_CLOSE));
-    assert_eq!(get("LWRD_STATUS_MON"), i64::from(krc::STATUS_MON));
-    assert_eq!(get("LWRD_STATUS_CMD"), i64::from(krc::STATUS_CMD));
-    assert_eq!(get("LWRD_STATUS_CLOSED"), i64::from(krc::STATUS_CLOSED));
+    assert_eq!(get("LWRD_STRAT_POSITION"), i64::from(krl::STRATEGY_POSITION));
+    assert_eq!(get("LWRD_REQUEST_START"), i64::from(krl::REQUEST_START));
+    assert_eq!(get("LWRD_REQUEST_STOP"), i64::from(krl::REQUEST_STOP));
+    assert_eq!(get("LWRD_REQUEST_CLOSE"), i64::from(krl::REQUEST_CLOSE));
+    assert_eq!(get("LWRD_STATUS_MON"), i64::from(krl::STATUS_MON));
+    assert_eq!(get("LWRD_STATUS_CMD"), i64::from(krl::STATUS_STARTED));
+    assert_eq!(get("LWRD_STATUS_CLOSED"), i64::from(krl::STATUS_CLOSED));
     assert_eq!(get("LWRD_CODE_NONE"), 0);
     assert_eq!(get("LWRD_CODE_QUALITY"), i64::from(Check::Quality.code()));
     assert_eq!(get("LWRD_CODE_STRAT_REFUSED"), i64::from(Check::StrategyRefused.code()));
-    // The two strategies the simulated KRL accepts: KUKA's $stiffness.strategy numbers.
+    // KUKA's $stiffness.strategy numbers.
     assert_eq!(get("LWRD_STRAT_POSITION"), 10);
     assert_eq!(get("LWRD_STRAT_JOINT_IMP"), 30);
-    // friOpen at the period the simulated KRC runs, 1 ms.
+    // friOpen at the program's period, the one the simulated KRC runs it at.
     let sim = SimConfig::load(&repo_path("config/sim.toml")).unwrap();
-    assert_eq!(get("LWRD_PERIOD_MS"), i64::from(sim.peer.period_ms));
+    assert_eq!(sim.krc.handshake.program, KrlProgram::Lwrd);
+    assert_eq!(get("LWRD_PERIOD_MS"), i64::from(KrlProgram::Lwrd.period_ms()));
+    assert_eq!(get("LWRD_PERIOD_MS"), i64::from(sim.period_ms()));
     // The tool number is the operator's: a placeholder, checked at a HALT.
     assert!((1..=16).contains(&get("LWRD_TOOL")), "TOOL_DATA has 16 entries");
     assert_eq!(n.len(), 17, "no number the tests do not know: {n:?}");
 }
 
 #[test]
-fn user_data_indices_are_the_configured_ones_counted_from_one() {
+fn user_data_indices_are_the_tables_counted_from_one() {
     let n = integers();
-    let session = SessionSection::default();
-    let shipped = crate::common::shipped().daemon.session;
-    let sim = HandshakeConfig::default();
-    let shipped_sim = SimConfig::load(&repo_path("config/sim.toml")).unwrap().krc.handshake;
     for (name, zero_based) in [
-        ("LWRD_IDX_STRATEGY", [session.strategy_index, shipped.strategy_index, sim.strategy_index]),
-        ("LWRD_IDX_REQUEST", [session.command_index, shipped.command_index, sim.request_index]),
-        ("LWRD_IDX_CODE", [session.strategy_index, sim.error_index, shipped_sim.error_index]),
-        ("LWRD_IDX_STATUS", [session.command_index, sim.status_index, shipped_sim.status_index]),
+        ("LWRD_IDX_STRATEGY", krl::STRATEGY_INDEX),
+        ("LWRD_IDX_REQUEST", krl::REQUEST_INDEX),
+        ("LWRD_IDX_CODE", krl::INFO_INDEX),
+        ("LWRD_IDX_STATUS", krl::STATUS_INDEX),
     ] {
-        for index in zero_based {
-            assert_eq!(n[name], index as i64 + 1, "{name}: KRL index = 0-based index + 1");
-        }
+        assert_eq!(n[name], zero_based as i64 + 1, "{name}: KRL index = 0-based index + 1");
     }
+    // The shipped daemon and simulated KRC both speak this program's handshake.
+    assert_eq!(crate::common::shipped().daemon.krl.program, KrlProgram::Lwrd);
+    assert_eq!(HandshakeConfig::default().program, KrlProgram::Lwrd);
 }
 
 #[test]
@@ -582,7 +580,7 @@ fn the_program_follows_the_simulated_krls_rules() {
     assert!(lines[n - 4].ends_with("= LWRD_STATUS_CLOSED"));
     assert_eq!(lines[n - 7..n - 4], ["IF $FRISTATE == #CMD THEN", "RET = FRISTOP()", "ENDIF"]);
     assert_eq!(
-        sim.krc.handshake.close_cycles * sim.peer.period_ms,
+        sim.krc.handshake.close_cycles * sim.period_ms(),
         100,
         "the simulated KRC reports status 30 for the program's 0.1 s"
     );

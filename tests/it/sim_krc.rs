@@ -827,10 +827,8 @@ fn configuration_errors_name_the_key() {
     };
     let e = err(&|c| c.krc.strategy = 20);
     assert!(e.contains("krc.strategy") && e.contains("20"), "{e}");
-    let e = err(&|c| c.peer.period_ms = 0);
+    let e = err(&|c| c.peer.period_ms = Some(0));
     assert!(e.contains("peer.period_ms"), "{e}");
-    let e = err(&|c| c.krc.handshake.status_index = 16);
-    assert!(e.contains("krc.handshake.status_index") && e.contains("16"), "{e}");
     let e = err(&|c| c.faults.msr.loss = 1.5);
     assert!(e.contains("faults.msr.loss") && e.contains("1.5"), "{e}");
     let e = err(&|c| c.krc.quality.ok.answer_rate = 0.999);
@@ -847,7 +845,7 @@ fn configuration_errors_name_the_key() {
     let e = SimConfig::load_with(&path, &["krc.handshake.start_cycle=5".to_owned()]).unwrap_err();
     assert!(e.to_string().contains("start_cycle"), "{e}");
     let text = std::fs::read_to_string(repo_path("config/sim.toml")).unwrap();
-    let bad = text.replace("period_ms = 1 ", "period_msec = 1 ");
+    let bad = text.replace("timeout_ms = 100 ", "timeout_msec = 100 ");
     let e = SimConfig::from_toml_str(&bad, &repo_path("config")).unwrap_err().to_string();
-    assert!(e.contains("period_msec"), "{e}");
+    assert!(e.contains("timeout_msec"), "{e}");
 }

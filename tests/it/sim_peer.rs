@@ -497,7 +497,7 @@ fn realtime_clock_measures_reply_delays() {
         let script = Script { delay: Duration::from_micros(delay_us), ..Script::new() };
         run(150, script, no_director(), |c| {
             c.peer.clock = Clock::Realtime;
-            c.peer.period_ms = 2;
+            c.peer.period_ms = Some(2);
             edit(c);
         })
     };

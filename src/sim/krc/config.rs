@@ -3,7 +3,7 @@
 //! default; [`KrcConfig::validate`] names the key and the value of anything out of range.
 
 use super::{Check, KrcError};
-use fri_protocol::{Quality, USER_DATA_SIZE};
+use fri_protocol::{KrlProgram, Quality};
 use serde::Deserialize;
 use std::path::PathBuf;
 
@@ -115,33 +115,30 @@ pub enum OnClose {
     Reopen,
 }
 
-/// The handshake between the remote and the virtual KRL program, on the KRL user data
-/// (0-based indices into the 16-entry `intData` arrays; KRL index = index + 1). The
-/// request values are fixed: 10 start, 20 stop, 30 close (the Stanford FRI-Library's).
+/// The virtual KRL program and its handshake with the remote on the KRL user data
+/// ([`fri_protocol::krl`] has the table of each program's slots and numbers).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HandshakeConfig {
-    /// `cmd.krl.intData` index of the requested control strategy (10 or 30; 0 = none).
-    pub strategy_index: usize,
-    /// `cmd.krl.intData` index of the request (10 friStart, 20 friStop, 30 friClose).
-    pub request_index: usize,
-    /// `msr.krl.intData` index of the KRL status (10 in MON/ready, 20 in CMD, 30 closed).
-    pub status_index: usize,
-    /// `msr.krl.intData` index of the error code of the last check that fired (0 = none).
-    pub error_index: usize,
-    /// `friStart` waits for at least this quality …
+    /// Which program the KRC runs: `"lwrd"` (`config/krl/lwrd.src`) or `"stanford"` (the
+    /// Stanford FRI-Library's `FRIControl.src`).
+    pub program: KrlProgram,
+    /// `friStart` enters CMD only after at least this quality … (lwrd's program waits for
+    /// it before it calls `friStart`; the Stanford program calls `friStart` at once, which
+    /// then fails if the quality has not been there long enough)
     pub start_quality: QualityLevel,
     /// … held for this many consecutive cycles.
     pub start_cycles: u32,
-    /// One `friStart` per start request, as `config/krl/lwrd.src` calls it: after a start,
-    /// refused or not, and so after a fall-back to MON, the request must be withdrawn (any
-    /// value but 10) before the next `friStart` (so a remote that keeps asking does not
-    /// restart at once). `false`: a KRL program that calls `friStart` until CMD.
+    /// lwrd's program: one `friStart` per start request, as `config/krl/lwrd.src` calls
+    /// it: after a start, refused or not, and so after a fall-back to MON, the request must
+    /// be withdrawn (any value but 10) before the next `friStart` (so a remote that keeps
+    /// asking does not restart at once). `false`: a program that calls `friStart` until
+    /// CMD. (The Stanford program needs a `friStop` request between two starts anyway.)
     pub rearm_after_fallback: bool,
     /// What happens after `friClose`.
     pub on_close: OnClose,
-    /// Datagrams sent with KRL status 30 in MON before `friClose` (the program's
-    /// `WAIT SEC 0.1`), followed by one with state OFF.
+    /// lwrd's program: datagrams sent with KRL status 30 in MON before `friClose` (the
+    /// program's `WAIT SEC 0.1`), followed by one with state OFF.
     pub close_cycles: u32,
     /// Silence before `friOpen` again, for `on_close = "reopen"` \[ms\].
     pub reopen_ms: u32,
@@ -150,10 +147,7 @@ pub struct HandshakeConfig {
 impl Default for HandshakeConfig {
     fn default() -> Self {
         Self {
-            strategy_index: 14,
-            request_index: 15,
-            status_index: 15,
-            error_index: 14,
+            program: KrlProgram::Lwrd,
             start_quality: QualityLevel::Perfect,
             start_cycles: 100,
             rearm_after_fallback: true,
@@ -255,7 +249,10 @@ impl Default for QualityCheck {
 pub struct MirrorCheck {
     /// The reaction (default `brakes`: "FRI interpolation error").
     pub reaction: Reaction,
-    /// Largest `|jntPos − (cmdJntPos + cmdJntPosFriOffset)|` \[rad\].
+    /// Largest distance of `jntPos` from both the setpoint `cmdJntPos + cmdJntPosFriOffset`
+    /// and the measured `msrJntPos` \[rad\] (default 1 mrad: at the monitor-mode stiffness
+    /// of 1000 N·m/rad, a torque step of 1 N·m at the switch to CMD, the size of the
+    /// `addJntTrq` step at `friStart` users report the KRC refusing).
     pub tolerance: f64,
 }
 
@@ -623,35 +620,6 @@ impl KrcConfig {
                     "needs finite start ≤ end [s]".to_owned(),
                 ));
             }
-        }
-        let h = &self.handshake;
-        for (key, index) in [
-            ("krc.handshake.strategy_index", h.strategy_index),
-            ("krc.handshake.request_index", h.request_index),
-            ("krc.handshake.status_index", h.status_index),
-            ("krc.handshake.error_index", h.error_index),
-        ] {
-            if index >= USER_DATA_SIZE {
-                return Err(KrcError::bad(
-                    key,
-                    index.to_string(),
-                    format!("must be a 0-based intData index 0..{USER_DATA_SIZE}"),
-                ));
-            }
-        }
-        if h.strategy_index == h.request_index {
-            return Err(KrcError::bad(
-                "krc.handshake.request_index",
-                h.request_index.to_string(),
-                "must differ from strategy_index".to_owned(),
-            ));
-        }
-        if h.status_index == h.error_index {
-            return Err(KrcError::bad(
-                "krc.handshake.error_index",
-                h.error_index.to_string(),
-                "must differ from status_index".to_owned(),
-            ));
         }
         let q = &self.quality;
         for (name, t) in [("perfect", &q.perfect), ("ok", &q.ok), ("bad", &q.bad)] {

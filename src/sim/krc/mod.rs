@@ -124,7 +124,7 @@
 //! |---:|---|---|---|
 //! | 1 | quality | quality below `min` (default BAD) in CMD | mon |
 //! | 2 | flags changed | `cmdFlags` differ from those latched at `friStart`, in CMD | brakes |
-//! | 3 | not mirrored | `jntPos` (flag set) more than `tolerance` from `cmdJntPos + offset`, in MON or with the drives off | brakes |
+//! | 3 | not mirrored | `jntPos` (flag set) more than `tolerance` from both the setpoint `cmdJntPos + offset` and `msrJntPos`: at `friStart` (the start refused), and in CMD with the drives off | brakes |
 //! | 4 | torque not initialised | `|addJntTrq| > limit` (flag set) at `friStart` | mon (start refused) |
 //! | 5 | speed limit | `|Δ jntPos| / period` or the measured speed above `velocity_factor × safety × limit`, or `|jntPos − msrJntPos| > max_deviation`, in CMD | brakes |
 //! | 6 | torque limit | `|addJntTrq| > max_add_jnt_trq` or motor torque above `effort_factor × effort`, in CMD | brakes |
@@ -155,9 +155,13 @@ pub use stats::{StatsWindow, WINDOW, classify};
 use crate::model::{FrameId, Model, ModelError, Workspace};
 use crate::sim::{Plant, Sensor, SimError, TorqueController};
 use config::Resolved;
+use fri_protocol::krl::{
+    INFO_INDEX, REQUEST_CLOSE, REQUEST_INDEX, REQUEST_START, REQUEST_STOP, STATUS_CLOSED,
+    STATUS_INDEX, STATUS_MON, STATUS_STARTED, STRATEGY_INDEX,
+};
 use fri_protocol::{
     CartVector, CmdDatagram, CommandData, CommandFlags, ControlStrategy, DecodeError, Frame,
-    FriState, InterfaceStatistics, Jacobian, KrlData, MassMatrix, MsrDatagram, Quality,
+    FriState, InterfaceStatistics, Jacobian, KrlData, KrlProgram, MassMatrix, MsrDatagram, Quality,
     SendCounter, SeqEvent, SeqTracker, seq_diff,
 };
 use nalgebra::{IsometryMatrix3, SMatrix, SVector};
@@ -168,18 +172,10 @@ type Vector7 = SVector<f64, N>;
 
 /// `robot.power` with every drive on (one bit per drive).
 pub const POWER_ON: u16 = 0x7F;
-/// KRL status after `friOpen` / `friStop`: MON, ready.
-pub const STATUS_MON: i32 = 10;
-/// KRL status after `friStart`: CMD.
-pub const STATUS_CMD: i32 = 20;
-/// KRL status after `friClose`.
-pub const STATUS_CLOSED: i32 = 30;
-/// Request value for `friStart`.
-pub const REQUEST_START: i32 = 10;
-/// Request value for `friStop`.
-pub const REQUEST_STOP: i32 = 20;
-/// Request value for `friClose`.
-pub const REQUEST_CLOSE: i32 = 30;
+/// The Stanford program's message waits (`WAIT SEC 0.3` after each `$MSG_T` it shows) [s].
+const STANFORD_MESSAGE_WAIT: f64 = 0.3;
+/// The Stanford program's loop wait (`WAIT SEC 0.05`) [s].
+const STANFORD_LOOP_WAIT: f64 = 0.05;
 
 /// What can go wrong in the emulator: a bad setting (naming the key and value), a model
 /// that does not load, or a plant step that fails.
@@ -349,6 +345,17 @@ pub enum EventKind {
         /// The brakes are applied (a check fired), so the start waits for them.
         braked: bool,
     },
+    /// The Stanford program called `friStart`, and the controller stayed in MON.
+    StartFailed {
+        /// The current quality.
+        quality: Quality,
+        /// Consecutive cycles at the start quality so far.
+        good_cycles: u32,
+        /// Cycles needed.
+        needed: u32,
+        /// The brakes are applied.
+        braked: bool,
+    },
     /// A check fired.
     Check {
         /// Which.
@@ -399,6 +406,11 @@ impl std::fmt::Display for EventKind {
             Self::StartWaiting { quality, good_cycles, needed, braked } => write!(
                 f,
                 "friStart requested, waiting: quality {quality:?} for {good_cycles}/{needed} cycles{}",
+                if *braked { ", brakes applied" } else { "" }
+            ),
+            Self::StartFailed { quality, good_cycles, needed, braked } => write!(
+                f,
+                "friStart called, failed: quality {quality:?} for {good_cycles}/{needed} cycles{}",
                 if *braked { ", brakes applied" } else { "" }
             ),
             Self::Check { check, reaction, detail } => {
@@ -507,6 +519,40 @@ enum Phase {
     Finished,
 }
 
+/// Where the Stanford program (`FRIControl.src`) is: the statement it runs next, once the
+/// wait before it (`wake`) is over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum StanfordPc {
+    /// `friOpen` called; after its message, status 10.
+    Opened,
+    /// The loop's first `IF`: a start request (10) while the status is not 20.
+    StartIf,
+    /// The strategy committed and shown: `friStart(1.0)`.
+    StartCall,
+    /// `friStart` called and its result shown: status 20.
+    Started,
+    /// The loop's second `IF`: a stop request (20) while the status is not 10.
+    StopIf,
+    /// `friStop` called and shown: status 10.
+    Stopped,
+    /// After `WAIT SEC 0.05`: `UNTIL` the request equals the close token.
+    Until,
+    /// Out of the loop (`friStop` first if the status was 20, then its message):
+    /// `friClose`.
+    Close,
+}
+
+/// The Stanford program's state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stanford {
+    pc: StanfordPc,
+    /// When the statement at `pc` runs (simulated time) [s].
+    wake: f64,
+    /// The close token it reports (`$FRI_TO_INT[15]`): 30, or 40 after a run closed with
+    /// 30.
+    token: i32,
+}
+
 /// What the measurement of this cycle said, for checking its answer.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Sent {
@@ -568,6 +614,14 @@ pub struct Krc {
 
     status: i32,
     error_code: i32,
+    /// The KRL program's variables `$FRI_FRM_INT`: the user data of the last command
+    /// received (kept across `friClose` and restarts, as on the controller).
+    krl_in: [i32; fri_protocol::USER_DATA_SIZE],
+    /// The last valid command received in this FRI session (what `friStart` looks at).
+    last_cmd: Option<CmdDatagram>,
+    /// How far the last command in MON was from mirroring the robot, if too far.
+    unmirrored: Option<CheckDetail>,
+    stanford: Stanford,
     start_armed: bool,
     start_waiting_reported: bool,
     good_cycles: u32,
@@ -671,6 +725,10 @@ impl Krc {
             answered_seq: None,
             status: STATUS_MON,
             error_code: 0,
+            krl_in: [0; fri_protocol::USER_DATA_SIZE],
+            last_cmd: None,
+            unmirrored: None,
+            stanford: Stanford { pc: StanfordPc::Opened, wake: 0.0, token: 30 },
             start_armed: true,
             start_waiting_reported: false,
             good_cycles: 0,
@@ -867,8 +925,11 @@ impl Krc {
 
         let header = self.counter.msr_header(self.refl);
         let mut krl = KrlData::default();
-        krl.int_data[self.config.handshake.status_index] = self.status;
-        krl.int_data[self.config.handshake.error_index] = self.error_code;
+        krl.int_data[STATUS_INDEX] = self.status;
+        krl.int_data[INFO_INDEX] = match self.program() {
+            KrlProgram::Lwrd => self.error_code,
+            KrlProgram::Stanford => self.stanford.token,
+        };
         let mut msr = MsrDatagram { header, krl, ..MsrDatagram::default() };
         let i = &mut msr.interface;
         i.timestamp = t as f32;
@@ -1011,6 +1072,9 @@ impl Krc {
         if open && let Some(sent) = sent {
             self.process(answer.map(|(cmd, _)| cmd), &sent);
         }
+        if open && self.phase == Phase::Open && self.program() == KrlProgram::Stanford {
+            self.stanford_program();
+        }
         self.update_power();
         self.integrate()?;
         // A phase entered in this cycle (friClose) counts from the next one.
@@ -1065,10 +1129,29 @@ impl Krc {
         self.missed_in_row = 0;
         self.last_flags = None;
         self.latched_flags = CommandFlags::empty();
-        self.status = STATUS_MON;
         self.error_code = 0;
+        self.last_cmd = None;
+        self.unmirrored = None;
         self.start_armed = true;
         self.start_waiting_reported = false;
+        match self.program() {
+            KrlProgram::Lwrd => self.status = STATUS_MON,
+            KrlProgram::Stanford => {
+                // FRIControl.src: the user data cleared, the close token chosen from the
+                // request left by the last run (30, or 40 after a run closed with 30),
+                // `friOpen(2)`, its message, then status 10.
+                let token = match self.krl_in[REQUEST_INDEX] {
+                    30 => 40,
+                    _ => 30,
+                };
+                self.status = 0;
+                self.stanford = Stanford {
+                    pc: StanfordPc::Opened,
+                    wake: self.time() + STANFORD_MESSAGE_WAIT,
+                    token,
+                };
+            }
+        }
         let strategy = ControlStrategy::from_krl_strategy(self.config.strategy)
             .unwrap_or(ControlStrategy::JointImpedance);
         if strategy != self.strategy {
@@ -1150,7 +1233,11 @@ impl Krc {
         }
         if self.state == FriState::Command {
             self.set_state(FriState::Monitor, StateCause::Fallback(check));
-            self.status = STATUS_MON;
+            if self.program() == KrlProgram::Lwrd {
+                // lwrd.src reports the fall-back; the Stanford program keeps its 20 until
+                // a friStop request.
+                self.status = STATUS_MON;
+            }
             self.hold_here();
         }
         if reaction == Reaction::Brakes && !self.brakes {
@@ -1201,8 +1288,10 @@ impl Krc {
         };
         self.missed_in_row = 0;
         self.apply_command(&cmd, sent);
-        if self.state != FriState::Off {
-            self.krl_program(&cmd);
+        self.krl_in = cmd.krl.int_data;
+        self.last_cmd = Some(cmd);
+        if self.state != FriState::Off && self.program() == KrlProgram::Lwrd {
+            self.lwrd_program(&cmd);
         }
     }
 
@@ -1210,9 +1299,17 @@ impl Krc {
         if !command.flags.contains(CommandFlags::JNT_POS) {
             return None;
         }
+        // Mirrored: the setpoint sent back (KUKA's sample remote), or the measured position
+        // (the Stanford FRI-Library's, which works on real robots): either way the switch to
+        // CMD moves nothing. Not mirrored: a joint far from both.
         let tolerance = self.config.checks.not_mirrored.tolerance;
         (0..N)
-            .map(|j| (j, f64::from(command.jnt_pos[j]) - f64::from(sent.mirror[j])))
+            .map(|j| {
+                let jnt_pos = f64::from(command.jnt_pos[j]);
+                let to_setpoint = jnt_pos - f64::from(sent.mirror[j]);
+                let to_measured = jnt_pos - f64::from(sent.q_msr[j]);
+                (j, if to_setpoint.abs() <= to_measured.abs() { to_setpoint } else { to_measured })
+            })
             .find(|(_, e)| e.abs() > tolerance)
             .map(|(j, e)| CheckDetail { joint: Some(j), value: e, limit: tolerance })
     }
@@ -1236,17 +1333,15 @@ impl Krc {
             self.last_flags = Some(c.flags);
             if sent.commanding {
                 // It answers a measurement that said CMD (the fall-back came in this cycle).
+                self.unmirrored = None;
                 return;
             }
-            match self.mirror_error(c, sent) {
-                Some(detail) => {
-                    self.fire(Check::NotMirrored, detail);
-                }
-                None if self.brakes => {
-                    self.brakes = false;
-                    self.push_event(EventKind::Brakes { on: false });
-                }
-                None => {}
+            // In MON the command is not applied: how far it is from the mirror matters at
+            // the switch to CMD (friStart looks at it), and releases the brakes once small.
+            self.unmirrored = self.mirror_error(c, sent);
+            if self.unmirrored.is_none() && self.brakes {
+                self.brakes = false;
+                self.push_event(EventKind::Brakes { on: false });
             }
             return;
         }
@@ -1358,37 +1453,50 @@ impl Krc {
         };
     }
 
-    /// The virtual KRL program reads the remote's requests.
-    fn krl_program(&mut self, cmd: &CmdDatagram) {
-        let h = &self.config.handshake;
-        let requested = cmd.krl.int_data[h.strategy_index];
-        let request = cmd.krl.int_data[h.request_index];
-        if requested != 0 && Some(requested) != self.strategy.krl_strategy() {
-            let target = ControlStrategy::from_krl_strategy(requested);
-            match target {
-                Some(to @ (ControlStrategy::Position | ControlStrategy::JointImpedance))
-                    if self.state == FriState::Monitor =>
-                {
-                    self.push_event(EventKind::Strategy { from: self.strategy, to });
-                    self.strategy = to;
-                }
-                _ => {
-                    let detail = CheckDetail {
-                        joint: None,
-                        value: f64::from(requested),
-                        limit: f64::from(self.strategy.krl_strategy().unwrap_or(0)),
-                    };
-                    self.fire(Check::StrategyRefused, detail);
-                }
+    /// The KRL program the controller runs.
+    pub fn program(&self) -> KrlProgram {
+        self.config.handshake.program
+    }
+
+    /// A strategy wanted by the remote (`$FRI_FRM_INT[15]`): carried out in MON, if it is
+    /// joint position (10) or joint impedance (30); otherwise refused (check 8).
+    fn commit_strategy(&mut self, requested: i32) {
+        if requested == 0 || Some(requested) == self.strategy.krl_strategy() {
+            return;
+        }
+        match ControlStrategy::from_krl_strategy(requested) {
+            Some(to @ (ControlStrategy::Position | ControlStrategy::JointImpedance))
+                if self.state == FriState::Monitor =>
+            {
+                self.push_event(EventKind::Strategy { from: self.strategy, to });
+                self.strategy = to;
+            }
+            _ => {
+                let detail = CheckDetail {
+                    joint: None,
+                    value: f64::from(requested),
+                    limit: f64::from(self.strategy.krl_strategy().unwrap_or(0)),
+                };
+                self.fire(Check::StrategyRefused, detail);
             }
         }
+    }
+
+    /// lwrd's program (`config/krl/lwrd.src`) reads the remote's requests, in the cycle
+    /// whose answer carries them.
+    fn lwrd_program(&mut self, cmd: &CmdDatagram) {
+        let request = cmd.krl.int_data[REQUEST_INDEX];
+        self.commit_strategy(cmd.krl.int_data[STRATEGY_INDEX]);
         if request != REQUEST_START {
             self.start_armed = true;
             self.start_waiting_reported = false;
         }
         match (request, self.state) {
             (REQUEST_START, FriState::Monitor) if self.start_armed => self.try_start(cmd),
-            (REQUEST_STOP, FriState::Command) => self.stop(),
+            (REQUEST_STOP, FriState::Command) => {
+                self.stop();
+                self.status = STATUS_MON;
+            }
             (REQUEST_CLOSE, FriState::Monitor | FriState::Command) => {
                 // As lwrd.src: out of command mode first, status 30 for the program's wait,
                 // then friClose (one datagram with state OFF), then silence.
@@ -1403,17 +1511,90 @@ impl Krc {
         }
     }
 
-    /// `friStop` in CMD: MON, status 10, the robot held at the last commanded position.
+    /// The Stanford program (`FRIControl.src` of the Stanford FRI-Library) at the end of a
+    /// cycle: the statements whose wait is over, in program order, on the user data of the
+    /// last command received. Its loop, every 50 ms: a start request (10) while its status
+    /// is not 20 commits the strategy wanted, shows it (0.3 s), calls `friStart(1.0)`
+    /// (once: the controller enters CMD or not), shows the result (0.3 s) and sets status
+    /// 20; a stop request (20) while its status is not 10 calls `friStop`, shows it
+    /// (0.3 s) and sets status 10; the request equal to its close token ends the loop
+    /// (`friStop` and its message first if the status is 20), then `friClose`.
+    fn stanford_program(&mut self) {
+        let t = self.time();
+        // At most one pass through the loop's statements per cycle.
+        for _ in 0..8 {
+            if t + 1e-9 < self.stanford.wake {
+                return;
+            }
+            let request = self.krl_in[REQUEST_INDEX];
+            let (next, wait) = match self.stanford.pc {
+                StanfordPc::Opened => {
+                    self.status = STATUS_MON;
+                    (StanfordPc::StartIf, 0.0)
+                }
+                StanfordPc::StartIf
+                    if request == REQUEST_START && self.status != STATUS_STARTED =>
+                {
+                    self.commit_strategy(self.krl_in[STRATEGY_INDEX]);
+                    (StanfordPc::StartCall, STANFORD_MESSAGE_WAIT)
+                }
+                StanfordPc::StartIf => (StanfordPc::StopIf, 0.0),
+                StanfordPc::StartCall => {
+                    self.stanford_start();
+                    (StanfordPc::Started, STANFORD_MESSAGE_WAIT)
+                }
+                StanfordPc::Started => {
+                    self.status = STATUS_STARTED;
+                    (StanfordPc::StopIf, 0.0)
+                }
+                StanfordPc::StopIf if request == REQUEST_STOP && self.status != STATUS_MON => {
+                    if self.state == FriState::Command {
+                        self.stop();
+                    }
+                    (StanfordPc::Stopped, STANFORD_MESSAGE_WAIT)
+                }
+                StanfordPc::StopIf => (StanfordPc::Until, STANFORD_LOOP_WAIT),
+                StanfordPc::Stopped => {
+                    self.status = STATUS_MON;
+                    (StanfordPc::Until, STANFORD_LOOP_WAIT)
+                }
+                StanfordPc::Until if request == self.stanford.token => {
+                    if self.status == STATUS_STARTED {
+                        if self.state == FriState::Command {
+                            self.stop();
+                        }
+                        self.status = STATUS_MON;
+                        (StanfordPc::Close, STANFORD_MESSAGE_WAIT)
+                    } else {
+                        (StanfordPc::Close, 0.0)
+                    }
+                }
+                StanfordPc::Until => (StanfordPc::StartIf, 0.0),
+                StanfordPc::Close => {
+                    // friClose: one datagram with state OFF, then silence (its status 30
+                    // is set after friClose and never sent).
+                    self.set_state(FriState::Off, StateCause::Close);
+                    self.phase = Phase::Closing(1);
+                    self.hold_here();
+                    return;
+                }
+            };
+            self.stanford.pc = next;
+            self.stanford.wake = t + wait;
+        }
+    }
+
+    /// `friStop` in CMD: MON, the robot held at the last commanded position (the program
+    /// sets its status).
     fn stop(&mut self) {
         self.set_state(FriState::Monitor, StateCause::Stop);
-        self.status = STATUS_MON;
         self.prev_target = self.target;
         self.gains = self.monitor_gains();
     }
 
-    /// The start request in MON: the KRL waits for the quality and the drives, then calls
-    /// `friStart` once (`rearm_after_fallback`: the request is used up until withdrawn,
-    /// whether the KRC then enters CMD or refuses it).
+    /// lwrd's program and a start request in MON: it waits for the quality and the drives,
+    /// then calls `friStart` once (`rearm_after_fallback`: the request is used up until
+    /// withdrawn, whether the KRC then enters CMD or refuses it).
     fn try_start(&mut self, cmd: &CmdDatagram) {
         let needed = self.config.handshake.start_cycles;
         if self.brakes || self.good_cycles < needed {
@@ -1431,13 +1612,46 @@ impl Krc {
         if self.config.handshake.rearm_after_fallback {
             self.start_armed = false;
         }
+        if self.fri_start(cmd) {
+            self.status = STATUS_STARTED;
+            self.error_code = 0;
+            self.start_waiting_reported = false;
+        }
+    }
+
+    /// The Stanford program's `friStart(1.0)`, called once whatever the link: it fails
+    /// (MON stays) unless the quality has been at `start_quality` for `start_cycles` and
+    /// the brakes are off, and the controller's own checks of the last command pass.
+    fn stanford_start(&mut self) {
+        let needed = self.config.handshake.start_cycles;
+        let cmd = self.last_cmd;
+        match cmd {
+            Some(cmd) if !self.brakes && self.good_cycles >= needed => {
+                self.fri_start(&cmd);
+            }
+            _ => self.push_event(EventKind::StartFailed {
+                quality: self.quality,
+                good_cycles: self.good_cycles,
+                needed,
+                braked: self.brakes,
+            }),
+        }
+    }
+
+    /// `friStart` as the controller carries it out: refused while the position is not
+    /// mirrored or the command is invalid, or if `addJntTrq` is not near zero (check 4);
+    /// otherwise CMD, the command flags latched. Whether CMD was entered.
+    fn fri_start(&mut self, cmd: &CmdDatagram) -> bool {
         let c = &cmd.command;
-        let blocking = |check: Check| {
-            self.failing_now[check.code() as usize]
-                && self.config.checks.reaction(check) >= Reaction::Monitor
-        };
-        if blocking(Check::NotMirrored) || blocking(Check::InvalidCommand) {
-            return;
+        let invalid = self.failing_now[Check::InvalidCommand.code() as usize]
+            && self.config.checks.reaction(Check::InvalidCommand) >= Reaction::Monitor;
+        if invalid {
+            return false;
+        }
+        if let Some(detail) = self.unmirrored
+            && self.fire(Check::NotMirrored, detail)
+        {
+            return false;
         }
         if self.strategy == ControlStrategy::JointImpedance
             && c.flags.contains(CommandFlags::JNT_TRQ)
@@ -1447,16 +1661,14 @@ impl Krc {
                 let detail =
                     CheckDetail { joint: Some(j), value: f64::from(c.add_jnt_trq[j]), limit };
                 if self.fire(Check::TorqueNotInitialised, detail) {
-                    return;
+                    return false;
                 }
             }
         }
         self.latched_flags = c.flags;
-        self.status = STATUS_CMD;
-        self.error_code = 0;
-        self.start_waiting_reported = false;
         self.missed_in_row = 0;
         self.set_state(FriState::Command, StateCause::Start);
+        true
     }
 
     /// The position and velocity the joint controller feeds back: the plant's `(q, q̇)`
