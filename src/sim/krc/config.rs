@@ -123,9 +123,9 @@ pub struct HandshakeConfig {
     /// Which program the KRC runs: `"lwrd"` (`config/krl/lwrd.src`) or `"stanford"` (the
     /// Stanford FRI-Library's `FRIControl.src`).
     pub program: KrlProgram,
-    /// `friStart` enters CMD only after at least this quality … (lwrd's program waits for
-    /// it before it calls `friStart`; the Stanford program calls `friStart` at once, which
-    /// then fails if the quality has not been there long enough)
+    /// lwrd's program waits for at least this quality … before it calls `friStart` (the
+    /// Stanford program calls it at once; the controller itself wants OK or better, the
+    /// levels that allow commanding)
     pub start_quality: QualityLevel,
     /// … held for this many consecutive cycles.
     pub start_cycles: u32,

@@ -345,14 +345,11 @@ pub enum EventKind {
         /// The brakes are applied (a check fired), so the start waits for them.
         braked: bool,
     },
-    /// The Stanford program called `friStart`, and the controller stayed in MON.
+    /// The Stanford program called `friStart` while the quality was below OK or the
+    /// brakes were applied: the controller stayed in MON.
     StartFailed {
         /// The current quality.
         quality: Quality,
-        /// Consecutive cycles at the start quality so far.
-        good_cycles: u32,
-        /// Cycles needed.
-        needed: u32,
         /// The brakes are applied.
         braked: bool,
     },
@@ -408,9 +405,9 @@ impl std::fmt::Display for EventKind {
                 "friStart requested, waiting: quality {quality:?} for {good_cycles}/{needed} cycles{}",
                 if *braked { ", brakes applied" } else { "" }
             ),
-            Self::StartFailed { quality, good_cycles, needed, braked } => write!(
+            Self::StartFailed { quality, braked } => write!(
                 f,
-                "friStart called, failed: quality {quality:?} for {good_cycles}/{needed} cycles{}",
+                "friStart called, failed: quality {quality:?}{}",
                 if *braked { ", brakes applied" } else { "" }
             ),
             Self::Check { check, reaction, detail } => {
@@ -1620,19 +1617,17 @@ impl Krc {
     }
 
     /// The Stanford program's `friStart(1.0)`, called once whatever the link: it fails
-    /// (MON stays) unless the quality has been at `start_quality` for `start_cycles` and
-    /// the brakes are off, and the controller's own checks of the last command pass.
+    /// (MON stays) while the brakes are applied or the quality does not allow commanding
+    /// (below OK: the quality is itself an average over the last 100 datagrams, KUKA's "for
+    /// some time"), or if the controller's own checks of the last command fail.
     fn stanford_start(&mut self) {
-        let needed = self.config.handshake.start_cycles;
         let cmd = self.last_cmd;
         match cmd {
-            Some(cmd) if !self.brakes && self.good_cycles >= needed => {
+            Some(cmd) if !self.brakes && self.quality >= Quality::Ok => {
                 self.fri_start(&cmd);
             }
             _ => self.push_event(EventKind::StartFailed {
                 quality: self.quality,
-                good_cycles: self.good_cycles,
-                needed,
                 braked: self.brakes,
             }),
         }
