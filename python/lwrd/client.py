@@ -349,6 +349,12 @@ class Client:
         result = self.call("recover")
         return self._wait("recover", "Monitoring", (), timeout) if wait else result
 
+    def fri_close(self, wait: bool = True, timeout: float = DEFAULT_WAIT) -> dict[str, Any]:
+        """Asks the KRL program to close FRI and end (``friClose``; from ``Monitoring`` or
+        ``Faulted``); with ``wait``, until the FRI session is over (``Waiting``)."""
+        result = self.call("fri_close")
+        return self._wait("fri_close", "Waiting", ("Closing",), timeout) if wait else result
+
     def upload(
         self,
         trajectory: TrajectoryLike | None = None,

@@ -93,6 +93,8 @@ pub enum CtlAction {
     },
     /// Leave the Faulted state.
     Recover(WaitArgs),
+    /// Ask the KRL program to close FRI and end (friClose), from Monitoring or Faulted.
+    FriClose(WaitArgs),
     /// A live status line.
     Watch {
         /// Refreshes per second.
@@ -258,6 +260,10 @@ pub fn ctl(args: CtlArgs) -> Result<()> {
         CtlAction::Recover(w) => {
             wait = w.wait.then_some((ctl::RECOVER, w.timeout));
             ("recover", None)
+        }
+        CtlAction::FriClose(w) => {
+            wait = w.wait.then_some((ctl::FRI_CLOSE, w.timeout));
+            ("fri_close", None)
         }
         CtlAction::Watch { rate } => return Ok(ctl::watch(&mut client, rate)?),
     };

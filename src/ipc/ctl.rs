@@ -206,6 +206,8 @@ pub const ENGAGE: Goal =
 pub const DISENGAGE: Goal = Goal { action: "disengage", target: "Monitoring", via: &["Stopping"] };
 /// `recover --wait`: `Monitoring`.
 pub const RECOVER: Goal = Goal { action: "recover", target: "Monitoring", via: &[] };
+/// `fri-close --wait`: `Waiting` (the FRI session over), by way of `Closing`.
+pub const FRI_CLOSE: Goal = Goal { action: "fri_close", target: "Waiting", via: &["Closing"] };
 
 /// Follows the status (polling every 20 ms) until the session reaches `goal.target`.
 ///

@@ -616,6 +616,13 @@ impl State_ {
                 self.session_request(Request::Recover)?;
                 Ok(json!({"state": state, "requested": "recover"}))
             }
+            Method::FriClose => {
+                if !matches!(state, State::Monitoring | State::Faulted) {
+                    return Err(wrong_state("fri_close needs Monitoring or Faulted; it is", state));
+                }
+                self.session_request(Request::Close)?;
+                Ok(json!({"state": state, "requested": "fri_close"}))
+            }
             Method::Stop => {
                 if status.trajectory_time.is_none() {
                     return Err(wrong_state("no trajectory to stop", state));
@@ -915,7 +922,7 @@ fn last_request_json(last: crate::daemon::LastRequest) -> Value {
         Request::Start => "engage",
         Request::Stop => "disengage",
         Request::Recover => "recover",
-        Request::Close => "close",
+        Request::Close => "fri_close",
     };
     let (outcome, state, reason) = match last.outcome {
         Outcome::Queued => ("queued", None, None),

@@ -103,6 +103,9 @@ pub enum Method {
     SetGains(SetGainsParams),
     /// Leave `Faulted`.
     Recover,
+    /// Ask the KRL program to close FRI and end (`friClose`), from `Monitoring` or
+    /// `Faulted`; the FRI session ends with it (`Waiting`).
+    FriClose,
     /// Stream status snapshots or cycle records at `rate_hz`.
     Subscribe(SubscribeParams),
     /// Turn the MCAP recording on (optionally into another directory) or off.
@@ -393,7 +396,7 @@ pub fn parse_request(line: &str) -> Result<Request, (Id, RpcError)> {
             format!("unknown field \"{other}\" (allowed: v, id, method, params)"),
         )));
     }
-    const METHODS: [&str; 12] = [
+    const METHODS: [&str; 13] = [
         "status",
         "engage",
         "disengage",
@@ -403,6 +406,7 @@ pub fn parse_request(line: &str) -> Result<Request, (Id, RpcError)> {
         "hold",
         "set_gains",
         "recover",
+        "fri_close",
         "subscribe",
         "record",
         "teach",
@@ -420,7 +424,7 @@ pub fn parse_request(line: &str) -> Result<Request, (Id, RpcError)> {
         None => {}
         Some(Value::Object(p))
             if p.is_empty()
-                && ["status", "engage", "disengage", "stop", "hold", "recover"]
+                && ["status", "engage", "disengage", "stop", "hold", "recover", "fri_close"]
                     .contains(&method.as_str()) =>
         {
             object.remove("params");

@@ -1146,3 +1146,114 @@ fn a_jump_of_exactly_silence_timeout_is_a_gap() {
         assert_eq!((c.resynced, c.sessions, c.missed), expected, "{missed}: {c:?}");
     }
 }
+
+/// A scripted KRC running the Stanford program: its status in `msr.krl.intData[15]` and its
+/// close token in `[14]`.
+fn stanford_msr(krc: &mut Krc, status: i32, token: i32) -> MsrDatagram {
+    let mut m = krc.msr();
+    m.krl.int_data[krl::STATUS_INDEX] = status;
+    m.krl.int_data[krl::INFO_INDEX] = token;
+    m
+}
+
+#[test]
+fn a_stanford_program_still_at_20_after_a_fall_back_is_asked_for_fri_stop_before_fri_start() {
+    let mut s = session_with(|c| c.program = fri_protocol::KrlProgram::Stanford);
+    let mut krc = Krc::new();
+    // Engaged, then the KRC falls back: Stanford's status stays 20 (friStart was called).
+    s.on_measurement(&stanford_msr(&mut krc, 10, 30), None);
+    s.request(Request::Start);
+    s.on_measurement(&stanford_msr(&mut krc, 10, 30), None);
+    krc.state = FriState::Command;
+    for _ in 0..600 {
+        s.on_measurement(&stanford_msr(&mut krc, 20, 30), None);
+    }
+    assert_eq!(s.state(), State::Running);
+    krc.state = FriState::Monitor;
+    s.on_measurement(&stanford_msr(&mut krc, 20, 30), None);
+    // The Stanford program reports no error code: its slot is the close token.
+    assert!(matches!(s.fault(), Some(Fault::KrcLeftCommand { code: 0, .. })), "{:?}", s.fault());
+    let cmd = s.on_measurement(&stanford_msr(&mut krc, 20, 30), None).unwrap();
+    assert_eq!(s.state(), State::Faulted);
+    assert_eq!(cmd.krl.int_data[krl::REQUEST_INDEX], krl::REQUEST_STOP);
+    s.request(Request::Recover);
+    s.on_measurement(&stanford_msr(&mut krc, 20, 30), None);
+    assert_eq!(s.state(), State::Monitoring);
+    // An engage while the program still says 20: friStop asked for until it says 10 ...
+    s.request(Request::Start);
+    for k in 0..20 {
+        let cmd = s.on_measurement(&stanford_msr(&mut krc, 20, 30), None).unwrap();
+        assert_eq!(s.state(), State::Starting);
+        assert_eq!(cmd.krl.int_data[krl::REQUEST_INDEX], krl::REQUEST_STOP, "cycle {k}");
+    }
+    // ... then friStart, kept while the program reports the start it called (20 again).
+    let cmd = s.on_measurement(&stanford_msr(&mut krc, 10, 30), None).unwrap();
+    assert_eq!(cmd.krl.int_data[krl::REQUEST_INDEX], krl::REQUEST_START);
+    for _ in 0..20 {
+        let cmd = s.on_measurement(&stanford_msr(&mut krc, 20, 30), None).unwrap();
+        assert_eq!(cmd.krl.int_data[krl::REQUEST_INDEX], krl::REQUEST_START, "ours now");
+    }
+    krc.state = FriState::Command;
+    s.on_measurement(&stanford_msr(&mut krc, 20, 30), None);
+    assert_eq!(s.state(), State::Engaging, "engaged again");
+}
+
+#[test]
+fn lwrds_program_is_asked_for_fri_start_at_once_whatever_its_status() {
+    let (mut s, mut krc) = (session(), Krc::new());
+    s.on_measurement(&stanford_msr(&mut krc, 20, 3), None);
+    s.request(Request::Start);
+    let cmd = s.on_measurement(&stanford_msr(&mut krc, 20, 3), None).unwrap();
+    assert_eq!(cmd.krl.int_data[krl::REQUEST_INDEX], krl::REQUEST_START);
+}
+
+#[test]
+fn fri_close_sends_each_programs_close_request_and_ends_the_session_at_off() {
+    for (program, token, expected) in [
+        (fri_protocol::KrlProgram::Lwrd, 7, krl::REQUEST_CLOSE),
+        (fri_protocol::KrlProgram::Stanford, 30, 30),
+        (fri_protocol::KrlProgram::Stanford, 40, 40),
+    ] {
+        let mut s = session_with(|c| c.program = program);
+        let mut krc = Krc::new();
+        s.on_measurement(&stanford_msr(&mut krc, 10, token), None);
+        s.request(Request::Close);
+        for _ in 0..10 {
+            let cmd = s.on_measurement(&stanford_msr(&mut krc, 10, token), None).unwrap();
+            assert_eq!(s.state(), State::Closing);
+            assert_eq!(cmd.krl.int_data[krl::REQUEST_INDEX], expected, "{program}");
+            assert_eq!(cmd.command.add_jnt_trq, [0.0; 7]);
+        }
+        // A start is ignored while closing.
+        s.request(Request::Start);
+        s.on_measurement(&stanford_msr(&mut krc, 10, token), None);
+        assert_eq!(s.state(), State::Closing);
+        // friClose: one datagram with state OFF ends the FRI session.
+        krc.state = FriState::Off;
+        s.on_measurement(&stanford_msr(&mut krc, 10, token), None);
+        assert_eq!(s.state(), State::Waiting, "{program}");
+        assert!(!s.linked());
+    }
+    // A stop withdraws a close the program has not carried out yet.
+    let (mut s, mut krc) = (session(), Krc::new());
+    s.on_measurement(&krc.msr(), None);
+    s.request(Request::Close);
+    s.on_measurement(&krc.msr(), None);
+    s.request(Request::Stop);
+    let cmd = s.on_measurement(&krc.msr(), None).unwrap();
+    assert_eq!(s.state(), State::Monitoring);
+    assert_eq!(cmd.krl.int_data[krl::REQUEST_INDEX], krl::REQUEST_STOP);
+    // Closing from Faulted keeps the fault once the session is over.
+    let (mut s, mut krc) = running(session());
+    krc.state = FriState::Monitor;
+    s.on_measurement(&krc.msr(), None);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.state(), State::Faulted);
+    s.request(Request::Close);
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.state(), State::Closing);
+    krc.state = FriState::Off;
+    s.on_measurement(&krc.msr(), None);
+    assert_eq!(s.state(), State::Faulted, "the fault outlives the FRI session");
+    assert!(s.fault().is_some());
+}

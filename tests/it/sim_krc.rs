@@ -27,6 +27,11 @@ enum Pos {
     Mirror,
     /// The mirror plus `delta` on one joint.
     Off { joint: usize, delta: f32 },
+    /// The measured position `msrJntPos`, in every state.
+    Measured,
+    /// These positions, in every state (the Stanford FRI-Library's: the measured position
+    /// taken once at `SetControlScheme`, or the application's last command).
+    Fixed([f32; 7]),
 }
 
 /// The scripted remote: answers each measurement with a hand-built command.
@@ -78,6 +83,8 @@ impl Script {
                 p[joint] += delta;
                 p
             }
+            Pos::Measured => msr.data.msr_jnt_pos,
+            Pos::Fixed(q) => q,
         };
         c.add_jnt_trq = self.add;
         c.jnt_stiffness = self.stiffness;
@@ -848,4 +855,143 @@ fn configuration_errors_name_the_key() {
     let bad = text.replace("timeout_ms = 100 ", "timeout_msec = 100 ");
     let e = SimConfig::from_toml_str(&bad, &repo_path("config")).unwrap_err().to_string();
     assert!(e.contains("timeout_msec"), "{e}");
+}
+
+/// The simulated KRC running the Stanford FRI-Library's `FRIControl.src`, with a pull of
+/// 3 N·m on A2 so that the arm, held by the monitor-mode impedance, sags 3 mrad from its
+/// setpoint.
+fn stanford_krc(on_close: &str) -> Krc {
+    krc_with(|c| {
+        c.krc.handshake.program = fri_protocol::KrlProgram::Stanford;
+        c.krc.handshake.on_close = match on_close {
+            "reopen" => lwrd::sim::krc::OnClose::Reopen,
+            _ => lwrd::sim::krc::OnClose::Exit,
+        };
+        c.loads.push(LoadConfig {
+            frame: None,
+            force: [0.0; 3],
+            moment: [0.0; 3],
+            joint: Some(lwrd::sim::peer::JointRef::Number(2)),
+            torque: 3.0,
+            start: 0.0,
+            end: f64::INFINITY,
+        });
+    })
+}
+
+const STATUS: usize = fri_protocol::krl::STATUS_INDEX;
+const TOKEN: usize = fri_protocol::krl::INFO_INDEX;
+
+/// The sequences a Stanford-library remote sends (`StartRobot`, `StopRobot`, the
+/// destructor's close), replayed against the simulated Stanford program, with the
+/// program's own timing: friOpen at 2 ms, status 10 after its 0.3 s message, friStart 0.3 s
+/// after a start request, status 20 another 0.3 s later (and kept across a fall-back),
+/// friStop on a stop request, the loop left when the request equals the close token.
+#[test]
+fn the_stanford_program_serves_the_fri_librarys_start_stop_restart_and_close() {
+    let mut krc = stanford_krc("reopen");
+    assert_eq!(krc.period_ms(), 2, "friOpen(2)");
+    let mut s = Script { flags: CommandFlags::empty(), ..Script::new() };
+    // Before its message is done the program reports nothing; the close token is there.
+    let (first, _) = cycle(&mut krc, &mut s);
+    assert_eq!((first.krl.int_data[STATUS], first.krl.int_data[TOKEN]), (0, 30));
+    let (msr, k) = run_until(&mut krc, &mut s, 400, |m| m.krl.int_data[STATUS] == 10);
+    assert!((145..=150).contains(&k), "status 10 after 0.3 s: {k} cycles");
+    run(&mut krc, &mut s, 100);
+    // StartRobot: SetControlScheme (flags 0x35, strategy 30, jntPos = the measured
+    // position, once), then request 10. The arm sags 3 mrad below its setpoint: the
+    // measured position is not the setpoint, and the start goes through all the same.
+    let sag = msr.data.mirror_jnt_pos()[1] - msr.data.msr_jnt_pos[1];
+    assert!(sag.abs() > 2e-3, "the monitor impedance holds 3 N·m with {sag} rad");
+    // (The application's joint impedance, as the library's example: 1000 N·m/rad, 0.7.)
+    s.flags = CommandFlags::JOINT_IMPEDANCE;
+    s.pos = Pos::Fixed(msr.data.msr_jnt_pos);
+    s.stiffness = [1000.0; 7];
+    s.damping = [0.7; 7];
+    s.request = 10;
+    let (_, to_cmd) = run_until(&mut krc, &mut s, 400, |m| m.interface.state == FriState::Command);
+    assert!((150..=180).contains(&to_cmd), "friStart 0.3 s after the request: {to_cmd}");
+    let (_, to_20) = run_until(&mut krc, &mut s, 400, |m| m.krl.int_data[STATUS] == 20);
+    assert!((148..=151).contains(&to_20), "status 20 0.3 s after friStart: {to_20}");
+    let fired = checks_fired(&mut krc);
+    assert!(fired.is_empty(), "no check for a remote mirroring msrJntPos: {fired:?}");
+    // A fall-back: the answers stop for longer than the KRC bridges.
+    s.answer = false;
+    run(&mut krc, &mut s, 10);
+    s.answer = true;
+    let msr = run(&mut krc, &mut s, 5);
+    assert_eq!(msr.interface.state, FriState::Monitor);
+    assert_eq!(msr.krl.int_data[STATUS], 20, "the status stays 20 until friStop");
+    // The library's stale command in MON (far from both setpoint and measured position) is
+    // not what the KRC applies: nothing fires until a start looks at it.
+    s.pos = Pos::Off { joint: 1, delta: 0.004 };
+    run(&mut krc, &mut s, 500);
+    let msr = run(&mut krc, &mut s, 1);
+    assert_eq!(msr.interface.state, FriState::Monitor, "request 10 kept: no new friStart");
+    let fired: Vec<_> = checks_fired(&mut krc).into_iter().map(|(c, _)| c).collect();
+    assert_eq!(fired, [Check::CommandMissing]);
+    // StartRobot again: StopRobot first (status 20), then the start.
+    s.request = 20;
+    let (_, k) = run_until(&mut krc, &mut s, 400, |m| m.krl.int_data[STATUS] == 10);
+    assert!((145..=180).contains(&k), "status 10 0.3 s after friStop: {k}");
+    s.pos = Pos::Measured;
+    s.request = 10;
+    run_until(&mut krc, &mut s, 400, |m| m.interface.state == FriState::Command);
+    run_until(&mut krc, &mut s, 400, |m| m.krl.int_data[STATUS] == 20);
+    // The destructor: StopRobot (still in CMD), then the close token echoed.
+    s.request = 20;
+    run_until(&mut krc, &mut s, 400, |m| m.krl.int_data[STATUS] == 10);
+    let msr = run(&mut krc, &mut s, 1);
+    s.request = msr.krl.int_data[TOKEN];
+    assert_eq!(s.request, 30);
+    let (_, k) = run_until(&mut krc, &mut s, 100, |m| m.interface.state == FriState::Off);
+    assert!(k <= 30, "friClose within the loop's 50 ms: {k}");
+    assert!(krc.measurement().is_none(), "silent after friClose");
+    krc.finish_cycle().unwrap();
+    // Started over (on_close = "reopen"), it has seen 30 last: its token is now 40, and a
+    // request of 30 left over from the last run does not close it again.
+    let reopened = (0..400).find_map(|_| {
+        let m = krc.measurement();
+        if m.is_none() {
+            krc.finish_cycle().unwrap();
+        }
+        m
+    });
+    let reopened = reopened.expect("friOpen again");
+    assert_eq!(reopened.krl.int_data[TOKEN], 40);
+    krc.finish_cycle().unwrap();
+    let msr = run(&mut krc, &mut s, 300);
+    assert_eq!(msr.interface.state, FriState::Monitor, "30 is not its token any more");
+    s.request = 40;
+    run_until(&mut krc, &mut s, 100, |m| m.interface.state == FriState::Off);
+}
+
+/// A start with the stale command far from both the setpoint and the measured position is
+/// refused at friStart (check 3), and so is a close while in CMD preceded by a friStop.
+#[test]
+fn the_stanford_program_refuses_a_start_far_from_the_mirror_and_stops_before_it_closes() {
+    let mut krc = stanford_krc("exit");
+    let mut s = Script { pos: Pos::Off { joint: 1, delta: 0.01 }, request: 10, ..Script::new() };
+    let msr = run(&mut krc, &mut s, 500);
+    assert_eq!(msr.interface.state, FriState::Monitor, "refused");
+    assert_eq!(msr.krl.int_data[STATUS], 20, "friStart was called all the same");
+    assert_eq!(checks_fired(&mut krc), [(Check::NotMirrored, Reaction::Brakes)]);
+    assert!(krc.brakes());
+    // Mirrored again: the brakes come off; StopRobot, StartRobot, then the close in CMD.
+    s.pos = Pos::Measured;
+    s.request = 20;
+    run_until(&mut krc, &mut s, 400, |m| m.krl.int_data[STATUS] == 10);
+    assert!(!krc.brakes());
+    s.request = 10;
+    run_until(&mut krc, &mut s, 400, |m| m.interface.state == FriState::Command);
+    run_until(&mut krc, &mut s, 400, |m| m.krl.int_data[STATUS] == 20);
+    s.request = 30;
+    let (msr, k) = run_until(&mut krc, &mut s, 400, |m| m.interface.state == FriState::Monitor);
+    assert!(k <= 30, "friStop within the loop's 50 ms: {k}");
+    assert_eq!(msr.krl.int_data[STATUS], 20, "its message first, then status 10");
+    let (_, k) = run_until(&mut krc, &mut s, 400, |m| m.interface.state == FriState::Off);
+    assert!((148..=152).contains(&k), "friClose after friStop's 0.3 s message: {k}");
+    assert!(krc.measurement().is_none());
+    krc.finish_cycle().unwrap();
+    assert!(krc.is_finished(), "on_close = exit: the program ended");
 }

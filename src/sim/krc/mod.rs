@@ -1560,7 +1560,6 @@ impl Krc {
                         if self.state == FriState::Command {
                             self.stop();
                         }
-                        self.status = STATUS_MON;
                         (StanfordPc::Close, STANFORD_MESSAGE_WAIT)
                     } else {
                         (StanfordPc::Close, 0.0)
@@ -1568,8 +1567,9 @@ impl Krc {
                 }
                 StanfordPc::Until => (StanfordPc::StartIf, 0.0),
                 StanfordPc::Close => {
-                    // friClose: one datagram with state OFF, then silence (its status 30
-                    // is set after friClose and never sent).
+                    // After friStop's message, status 10; friClose: one datagram with state
+                    // OFF, then silence (its status 30 is set after friClose, never sent).
+                    self.status = STATUS_MON;
                     self.set_state(FriState::Off, StateCause::Close);
                     self.phase = Phase::Closing(1);
                     self.hold_here();
@@ -1626,10 +1626,8 @@ impl Krc {
             Some(cmd) if !self.brakes && self.quality >= Quality::Ok => {
                 self.fri_start(&cmd);
             }
-            _ => self.push_event(EventKind::StartFailed {
-                quality: self.quality,
-                braked: self.brakes,
-            }),
+            _ => self
+                .push_event(EventKind::StartFailed { quality: self.quality, braked: self.brakes }),
         }
     }
 
