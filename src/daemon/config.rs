@@ -520,6 +520,7 @@ impl DaemonConfig {
             min_quality,
             gravity_compensation: s.gravity_compensation,
             program: self.krl.program,
+            checked_period: c.period,
         };
         Ok((model, super::Session::new(session, controller, velocity)))
     }

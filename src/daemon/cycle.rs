@@ -55,6 +55,9 @@ pub enum LoopCommand {
         /// Ramp time \[s\].
         ramp: f64,
     },
+    /// The gains passed the sampled-data check at this FRI period \[s\] (the KRC's):
+    /// engaging there is allowed ([`Session::approve_period`]).
+    ApprovePeriod(f64),
     /// Leave the loop as soon as the robot is not commanded (after a stop if needed).
     Shutdown,
 }
@@ -97,6 +100,13 @@ pub struct Status {
     /// The session's clock, robot time \[s\]: the robot's sequence count times the period
     /// since its first measurement, gaps included (0 until then).
     pub time: f64,
+    /// The FRI period the KRC reports (`desiredCmdSampleTime`, its `friOpen` period) \[s\];
+    /// 1 ms before the first measurement. The law, the velocity estimate and the timing
+    /// statistics run at it.
+    pub period: f64,
+    /// The period the gains passed the sampled-data check at \[s\]: an engage at another
+    /// is refused until the non-RT side has checked them there.
+    pub checked_period: f64,
     /// Error norm per level (orientation: the error vector's norm) [m or rad] of the last
     /// cycle the law ran; NaN while it does not (not commanding, braking).
     pub level_error: [f64; N],
@@ -157,6 +167,8 @@ impl Status {
             quality: Quality::Unacceptable,
             seq: 0,
             time: 0.0,
+            period: period.as_secs_f64(),
+            checked_period: period.as_secs_f64(),
             level_error: [f64::NAN; N],
             level_energy: [f64::NAN; N],
             levels: 0,
@@ -458,6 +470,7 @@ pub fn run(
                 LoopCommand::Session(request) => session.request(request),
                 LoopCommand::StopTrajectory(seconds) => session.stop_trajectory(seconds),
                 LoopCommand::SetGains { gains, ramp } => session.ramp_gains(gains, ramp),
+                LoopCommand::ApprovePeriod(period) => session.approve_period(period),
                 LoopCommand::Teach { on, ramp } => session.teach(on, ramp),
                 LoopCommand::Hold => {
                     session.hold();
@@ -622,6 +635,14 @@ pub fn run(
         status.last_request = session.last_request();
         status.counters = session.counters();
         status.time = session.time();
+        if session.period() != status.period {
+            // A new FRI period (friOpen at another rate): the jitter is measured against it.
+            if let Ok(period) = Duration::try_from_secs_f64(session.period()) {
+                status.timing.set_nominal_period(period);
+            }
+            status.period = session.period();
+        }
+        status.checked_period = session.checked_period();
         status.foreign = socket.foreign_count();
         status.busy_poll = socket.busy_poll_counts();
         status.records_dropped = end.records_dropped();

@@ -298,6 +298,18 @@ pub enum Cancel {
         /// The one that showed the restart.
         seq: u16,
     },
+    /// The KRC runs FRI at a period the gains have not been checked at (yet).
+    #[error(
+        "the KRC runs FRI at {period_ms} ms and the gains were checked at {checked_ms} ms: no \
+         engage until they pass the sampled-data check at {period_ms} ms (the status says \
+         whether they did)"
+    )]
+    PeriodUnchecked {
+        /// The KRC's period (`desiredCmdSampleTime`) \[ms\].
+        period_ms: f64,
+        /// The period the gains were checked at \[ms\].
+        checked_ms: f64,
+    },
     /// The KRC did not switch to command mode with drives on within `session.start_timeout`.
     #[error(
         "the KRC did not switch to command mode with drives on within {seconds} s \
@@ -400,6 +412,10 @@ pub struct SessionConfig {
     pub gravity_compensation: GravityCompensation,
     /// The KRL program on the KRC, whose handshake the session speaks.
     pub program: KrlProgram,
+    /// The FRI period the gains were checked at (`controller.period`) \[s\]: an engage at
+    /// another period the KRC reports waits until the non-RT side has checked the gains
+    /// there ([`Session::approve_period`]).
+    pub checked_period: f64,
 }
 
 impl SessionConfig {
@@ -424,6 +440,7 @@ impl SessionConfig {
             min_quality: Quality::Ok,
             gravity_compensation: GravityCompensation::Robot,
             program: KrlProgram::Lwrd,
+            checked_period: 1e-3,
         }
     }
 }
@@ -602,6 +619,20 @@ impl Session {
     /// The last request and what became of it.
     pub fn last_request(&self) -> Option<LastRequest> {
         self.last_request
+    }
+
+    /// The non-RT side checked the gains at `period` \[s\] (the KRC's): engaging there is
+    /// allowed.
+    ///
+    /// # Real-time
+    /// One store.
+    pub fn approve_period(&mut self, period: f64) {
+        self.config.checked_period = period;
+    }
+
+    /// The period the gains were checked at \[s\].
+    pub fn checked_period(&self) -> f64 {
+        self.config.checked_period
     }
 
     /// Whether an FRI session is on (from its first valid measurement to its end).
@@ -945,8 +976,14 @@ impl Session {
         self.counters.missed += u64::from(gap);
         self.counters.longest_miss_run = self.counters.longest_miss_run.max(u64::from(gap));
         self.last_gap = gap;
-        if msr.interface.desired_msr_sample_time > 0.0 {
-            self.period = f64::from(msr.interface.desired_msr_sample_time);
+        // The period the KRC expects commands at (friOpen's), as it reports it.
+        let reported =
+            [msr.interface.desired_cmd_sample_time, msr.interface.desired_msr_sample_time]
+                .into_iter()
+                .find(|t| *t > 0.0 && *t <= 0.1); // FRI runs at 1 to 100 ms
+        if let Some(t) = reported {
+            // An f32 of whole milliseconds: to the microsecond, 1 ms is 0.001 exactly.
+            self.period = (f64::from(t) * 1e6).round() * 1e-6;
         }
         let dt = self.period * f64::from(gap + 1);
         // The session's clock is the robot's: measurement periods, gaps included, from 0 at
@@ -999,6 +1036,15 @@ impl Session {
     fn take_request(&mut self, was_waiting: bool, now: f64) {
         let Some(request) = self.pending.take() else { return };
         let state = if was_waiting { State::Waiting } else { self.state };
+        let unchecked = (self.period - self.config.checked_period).abs() > 1e-7;
+        if request == Request::Start && state == State::Monitoring && unchecked {
+            let why = Cancel::PeriodUnchecked {
+                period_ms: self.period * 1e3,
+                checked_ms: self.config.checked_period * 1e3,
+            };
+            self.settle(request, Outcome::Cancelled(why));
+            return;
+        }
         let next = match (request, state) {
             (Request::Start, State::Monitoring) => Some(State::Starting),
             (Request::Stop, State::Starting) => Some(State::Monitoring),

@@ -350,6 +350,16 @@ impl TimingStats {
         self.last_arrival = Some(t.received);
     }
 
+    /// Measures the jitter against `nominal_period` from now on (the robot opened FRI at
+    /// another period); the histograms keep their bins.
+    ///
+    /// # Real-time
+    ///
+    /// One store.
+    pub fn set_nominal_period(&mut self, nominal_period: Duration) {
+        self.nominal_period = nominal_period;
+    }
+
     /// Forgets the last arrival, so that the next cycle records no period (after the robot
     /// was silent for a while, or on a new session).
     ///

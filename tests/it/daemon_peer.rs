@@ -74,3 +74,81 @@ fn handshake_hold_track_and_stop_over_udp() {
         last.timing.latency.percentile(99.0)
     );
 }
+
+/// The daemon with `[krl] program = "stanford"` against the simulated KRC playing the
+/// Stanford FRI-Library's `FRIControl.src` at `period_ms`: engage, a 30 ms network cut
+/// that makes the KRC fall back (the program's status stays 20), recover, engage again
+/// (friStop first, then friStart), disengage, and `fri_close`: the program closes FRI and
+/// ends.
+fn stanford_program_at(period_ms: u32) {
+    use fri_protocol::{FriState, KrlProgram};
+    use lwrd::sim::krc::{EventKind, StateCause};
+    // The gains checked at the period the KRL program opens FRI with.
+    let mut d = daemon(|c| {
+        c.krl.program = KrlProgram::Stanford;
+        c.controller.period = f64::from(period_ms) * 1e-3;
+        if period_ms == 2 {
+            c.controller.hierarchy = crate::common::repo_path("config/hierarchy-lwr-2ms.toml");
+        }
+    });
+    let cut = "[[faults.cut]]\nat_ms = 3000.0\nduration_ms = 30.0\n";
+    let period = format!("peer.period_ms={period_ms}");
+    let sets = ["krc.handshake.program=\"stanford\"", period.as_str()];
+    let krc = SimKrc::spawn_with(d.local_addr(), cut, &sets);
+    let long = Duration::from_secs(60);
+    let mut records = Vec::new();
+    let mut record = |r| records.push(r);
+    d.wait_for("monitoring", long, &mut record, |s| s.state == State::Monitoring).unwrap();
+    d.request(Request::Start).unwrap();
+    let engaged = d.wait_for("running", long, &mut record, |s| s.state == State::Running).unwrap();
+    assert!((engaged.period - f64::from(period_ms) * 1e-3).abs() < 1e-9, "{}", engaged.period);
+    assert_eq!(engaged.period, engaged.checked_period);
+    let faulted =
+        d.wait_for("the cut's fault", long, &mut record, |s| s.state == State::Faulted).unwrap();
+    assert!(
+        matches!(faulted.fault, Some(lwrd::daemon::Fault::MissedPackets { .. })),
+        "{faulted:?}"
+    );
+    d.request(Request::Recover).unwrap();
+    d.wait_for("recovered", long, &mut record, |s| s.state == State::Monitoring).unwrap();
+    d.request(Request::Start).unwrap();
+    let again = d.wait_for("running again", long, &mut record, |s| s.state == State::Running);
+    let again = again.unwrap();
+    assert!(again.fault.is_none());
+    d.request(Request::Stop).unwrap();
+    d.wait_for("disengaged", long, &mut record, |s| s.state == State::Monitoring).unwrap();
+    d.request(Request::Close).unwrap();
+    let closed = d.wait_for("closed", long, &mut record, |s| s.state == State::Waiting).unwrap();
+    assert!(closed.fault.is_none());
+    drop(d);
+    let summary = krc.stop();
+    let states: Vec<_> = summary
+        .events
+        .iter()
+        .filter_map(|e| match e.kind {
+            EventKind::State { to, cause, .. } => Some((to, cause)),
+            _ => None,
+        })
+        .collect();
+    use FriState::{Command, Monitor, Off};
+    let expected = [
+        (Monitor, StateCause::Open),
+        (Command, StateCause::Start),
+        (Monitor, StateCause::Fallback(lwrd::sim::krc::Check::CommandMissing)),
+        (Command, StateCause::Start),
+        (Monitor, StateCause::Stop),
+        (Off, StateCause::Close),
+    ];
+    assert_eq!(states, expected, "at {period_ms} ms");
+    assert_eq!(summary.state, Off, "the program ended with friClose");
+}
+
+#[test]
+fn the_stanford_program_at_1_ms_engages_survives_a_fall_back_and_closes() {
+    stanford_program_at(1);
+}
+
+#[test]
+fn the_stanford_program_at_2_ms_engages_survives_a_fall_back_and_closes() {
+    stanford_program_at(2);
+}
