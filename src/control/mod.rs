@@ -9,6 +9,9 @@
 //! - [`Singularity`]: the floor of the factorisation's pivots relative to each level's
 //!   scale, reported or met by the damped fallback.
 //! - [`GainCheck`]: the sampled-data stability of every level's gains at the control period.
+//! - [`FlexibleCheck`]: the same law on the robot's elastic joints behind the KRC's torque
+//!   loop, linearised at rest, over the range of their parameters ([`flexible_margin`] at
+//!   one pose).
 //!
 //! Frames, units and sign conventions are those of [`crate::model`]. Rotational tasks use
 //! the geometric Jacobian (angular velocity rows).
@@ -20,6 +23,7 @@
 
 mod decoupling;
 mod desired;
+mod flexible;
 mod gains;
 mod hierarchy;
 mod law;
@@ -30,6 +34,10 @@ mod velocity;
 
 pub use decoupling::{Decoupling, Singularity};
 pub use desired::{DesiredConfig, LevelDesired};
+pub use flexible::{
+    Corner, ElasticRange, FlexibleCase, FlexibleCheck, FlexibleLoop, FlexibleMargin, Span,
+    flexible_margin,
+};
 pub use gains::Gains;
 pub use hierarchy::{
     Damping, GainConfig, Hierarchy, HierarchyConfig, JointRef, Level, LevelConfig,
@@ -95,4 +103,37 @@ pub enum ControlError {
         /// The pose.
         q: Vec<f64>,
     },
+    /// The law is not stable on the flexible robot with the margin required at some
+    /// corner of the elastic parameters' range ([`FlexibleCheck`]).
+    #[error(
+        "the flexible gain check fails at {corner} (pose {pose}, q = {q:.3?}): margin \
+         {margin:.2} < required {required} at T = {period} s (largest pole {spectral_radius:.5} \
+         with the gains as set); the torque loop, the joints or the gains must change, or the \
+         range in [robot.elastic] is wider than the robot's"
+    )]
+    FlexibleMargin {
+        /// What sets the corner apart from the nominal robot.
+        corner: String,
+        /// The pose's number (from 1).
+        pose: usize,
+        /// The pose.
+        q: Vec<f64>,
+        /// The margin found.
+        margin: f64,
+        /// The margin required.
+        required: f64,
+        /// The control period \[s\].
+        period: f64,
+        /// The largest pole magnitude with the gains as set.
+        spectral_radius: f64,
+    },
+    /// The flexible loop cannot be linearised ([`flexible_margin`]).
+    #[error("the flexible loop cannot be linearised: {reason}")]
+    Linearisation {
+        /// What was wrong.
+        reason: &'static str,
+    },
+    /// Elastic-joint or torque-loop parameters out of range.
+    #[error(transparent)]
+    Elastic(#[from] crate::model::ElasticError),
 }

@@ -228,6 +228,27 @@ fn halton(mut i: usize, base: usize) -> f64 {
 
 const PRIMES: [usize; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53];
 
+/// The first `count` poses of the workspace sequence: a Halton sequence filling the joint
+/// limits (the rigid check's, and the flexible check's first ones).
+///
+/// # Panics
+/// For a robot of more than 16 joints (the Halton bases).
+pub(crate) fn workspace_poses<const N: usize>(
+    model: &Model<N>,
+    count: usize,
+) -> Vec<SVector<f64, N>> {
+    assert!(N <= PRIMES.len(), "the workspace sampling supports up to 16 joints");
+    let joints = model.joints();
+    (1..=count)
+        .map(|p| {
+            SVector::from_fn(|k, _| {
+                let l = &joints[k].limits;
+                l.lower + halton(p, PRIMES[k]) * (l.upper - l.lower)
+            })
+        })
+        .collect()
+}
+
 impl GainCheck {
     /// Runs the check of `hierarchy` (with its gains now) under `law` on `model` over
     /// `config.poses` poses filling the joint limits (a Halton sequence).
@@ -240,16 +261,7 @@ impl GainCheck {
         law: Law,
         config: &SampledData,
     ) -> Self {
-        assert!(N <= PRIMES.len(), "the workspace sampling supports up to 16 joints");
-        let joints = model.joints();
-        let poses: Vec<SVector<f64, N>> = (1..=config.poses)
-            .map(|p| {
-                SVector::from_fn(|k, _| {
-                    let l = &joints[k].limits;
-                    l.lower + halton(p, PRIMES[k]) * (l.upper - l.lower)
-                })
-            })
-            .collect();
+        let poses = workspace_poses(model, config.poses);
         Self::at_poses(model, hierarchy, law, config, &poses)
     }
 

@@ -20,6 +20,10 @@
 //! - **Dynamics**: `M(q) q̈ + C(q, q̇) q̇ + g(q) = τ`, with `C` the Christoffel-consistent
 //!   Coriolis matrix (`Ṁ = C + Cᵀ`, `docs/control-law.md` §4) and `M` including the per-joint
 //!   reflected rotor inertia (armature) on its diagonal.
+//! - **Elastic joints** ([`ElasticJoints`], [`TorqueLoop`]): the drives of a flexible robot,
+//!   a spring between each link and its motor, behind the KRC's joint-torque loop; their
+//!   parameters, for the simulated plant and the flexible gain check. `M` then carries no
+//!   armature: the motors are `B`.
 //!
 //! # Real-time
 //!
@@ -30,6 +34,7 @@
 
 mod config;
 mod dynamics;
+mod elastic;
 mod kinematics;
 mod planar;
 mod report;
@@ -38,6 +43,7 @@ mod sweep;
 mod urdf;
 
 pub use config::{Armature, ModelConfig, PayloadConfig};
+pub use elastic::{ElasticError, ElasticJoints, LWR_MOTOR_INERTIA, TorqueController, TorqueLoop};
 
 /// The LWR's start pose of Dietrich & Ott's experiments \[rad\], joint 1 first: the paper's
 /// LWR runs and the simulated KRC start there.

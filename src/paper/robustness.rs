@@ -338,7 +338,10 @@ pub fn flexible_robot(
         TorqueLoopConfig { torque_gain: PerJoint::Uniform(point.torque_gain), ..krc.torque_loop };
     let spec =
         config.torque_loop(&joints.motor_inertia).map_err(|e| PaperError::Usage(e.to_string()))?;
-    Ok((plant, Drive { control: spec.controller(&joints)?, ticks }))
+    Ok((
+        plant,
+        Drive { control: spec.controller(&joints).map_err(crate::sim::SimError::from)?, ticks },
+    ))
 }
 
 /// Case `point`'s closed loop: experiment #1 with Table III on the flexible robot, the

@@ -11,8 +11,9 @@
 //!   ([`Plant::set_elastic`]) each joint is a motor, a harmonic drive and a torque sensor in
 //!   series: the commanded torque drives the motors, friction acts on them, and the links
 //!   are driven by the joint torque `τ_J`.
-//! - [`elastic`]: the elastic joints ([`ElasticJoints`], Spong's reduced model) and the
-//!   KRC's joint-torque loop around them ([`TorqueLoop`], [`TorqueController`]).
+//! - The elastic joints ([`ElasticJoints`], Spong's reduced model) and the KRC's
+//!   joint-torque loop around them ([`TorqueLoop`], [`TorqueController`]): their parameters
+//!   are [`crate::model`]'s (re-exported here), shared with the flexible gain check.
 //! - [`Friction`]: viscous plus smoothed Coulomb friction per joint.
 //! - [`Load`], [`ScheduledLoad`]: wrenches at frames and torques at joints, active on a time
 //!   window; they make `τ_ext`.
@@ -54,7 +55,6 @@
 //! [`Sensor::measure`] do not allocate, lock or make system calls, so the simulation can run
 //! inside the daemon's cycle in place of the robot.
 
-pub mod elastic;
 pub mod faults;
 mod friction;
 pub mod krc;
@@ -64,7 +64,7 @@ pub mod peer;
 mod plant;
 mod sensor;
 
-pub use elastic::{ElasticJoints, TorqueController, TorqueLoop};
+pub use crate::model::{ElasticError, ElasticJoints, TorqueController, TorqueLoop};
 pub use faults::FaultInjector;
 pub use friction::{DEFAULT_COULOMB_VELOCITY, Friction};
 pub use krc::Krc;
@@ -165,37 +165,10 @@ pub enum SimError {
         /// Its velocity.
         dq: f64,
     },
-    /// Elastic-joint parameters out of range (see [`ElasticJoints::validate`]).
-    #[error(
-        "elastic joint {joint}: stiffness {stiffness} N·m/rad, damping {damping} N·m·s/rad, \
-         motor inertia {motor_inertia} kg·m²; need 0 < stiffness ≤ 1e8, 0 ≤ damping ≤ 1e4, \
-         0 < motor inertia ≤ 100"
-    )]
-    BadElastic {
-        /// The joint (0-based).
-        joint: usize,
-        /// Its stiffness given.
-        stiffness: f64,
-        /// Its damping given.
-        damping: f64,
-        /// Its motor inertia given.
-        motor_inertia: f64,
-    },
-    /// Torque-loop parameters out of range (see [`TorqueLoop::controller`]).
-    #[error(
-        "torque loop of joint {joint}: apparent inertia {apparent_inertia} kg·m² must be in \
-         (0, {motor_inertia}] (the motor inertia) and the damping ratio {damping_ratio} in 0..=4"
-    )]
-    BadTorqueLoop {
-        /// The joint (0-based).
-        joint: usize,
-        /// `B_θ` given \[kg·m²\].
-        apparent_inertia: f64,
-        /// The joint's `B` \[kg·m²\].
-        motor_inertia: f64,
-        /// `ζ` given.
-        damping_ratio: f64,
-    },
+    /// Elastic-joint or torque-loop parameters out of range (see
+    /// [`ElasticJoints::validate`], [`TorqueLoop::controller`]).
+    #[error(transparent)]
+    Elastic(#[from] ElasticError),
     /// A motor state for a plant whose joints are rigid (no motors of their own).
     #[error("the plant's joints are rigid: they have no motor state to set")]
     NotElastic,
@@ -220,7 +193,7 @@ pub enum SimError {
         /// Quantisation step given \[rad\].
         quantum: f64,
     },
-    /// The flexible loop cannot be linearised at the pose ([`linear`]).
+    /// The flexible loop cannot be linearised at the pose ([`flexible_margin`]).
     #[error("the flexible loop cannot be linearised: {reason}")]
     BadLinearisation {
         /// What was wrong.

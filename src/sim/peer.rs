@@ -237,7 +237,7 @@ impl Default for ElasticConfig {
         Self {
             stiffness: PerJoint::Uniform(1.0e4),
             damping: PerJoint::PerJoint(vec![1.85, 1.92, 1.53, 0.73, 0.38, 0.29, 0.04]),
-            motor_inertia: PerJoint::PerJoint(vec![0.256, 0.256, 0.256, 0.036, 0.1, 0.1, 0.1]),
+            motor_inertia: PerJoint::PerJoint(crate::model::LWR_MOTOR_INERTIA.to_vec()),
         }
     }
 }

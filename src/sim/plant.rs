@@ -249,7 +249,7 @@ impl<const N: usize> Plant<N> {
     /// torques from then on.
     ///
     /// # Errors
-    /// [`SimError::BadElastic`] (see [`ElasticJoints::validate`]),
+    /// [`SimError::Elastic`] (see [`ElasticJoints::validate`]),
     /// [`SimError::ArmatureWithElastic`] if the model carries an armature (the motors are
     /// `B` now); nothing changes then.
     pub fn set_elastic(&mut self, joints: ElasticJoints<N>) -> Result<(), SimError> {

@@ -7,7 +7,7 @@
 
 use crate::common::{Q0, lwr};
 use lwrd::model::Model;
-use lwrd::sim::{ElasticJoints, Plant, SimError, TorqueController, TorqueLoop};
+use lwrd::sim::{ElasticError, ElasticJoints, Plant, SimError, TorqueController, TorqueLoop};
 use nalgebra::{SMatrix, SVector, Vector3};
 
 type V7 = SVector<f64, 7>;
@@ -316,7 +316,9 @@ fn bad_elastic_parameters_are_refused_and_change_nothing() {
         ),
     ] {
         match plant.set_elastic(bad) {
-            Err(SimError::BadElastic { joint: j, .. }) => assert_eq!(j, joint),
+            Err(SimError::Elastic(ElasticError::BadElastic { joint: j, .. })) => {
+                assert_eq!(j, joint)
+            }
             other => panic!("{bad:?}: {other:?}"),
         }
         assert!(plant.elastic().is_none());
@@ -334,7 +336,7 @@ fn bad_elastic_parameters_are_refused_and_change_nothing() {
             damping_ratio: V7::from_element(zeta),
         };
         match spec.controller(&good) {
-            Err(SimError::BadTorqueLoop { joint: j, .. }) => assert_eq!(j, joint),
+            Err(ElasticError::BadTorqueLoop { joint: j, .. }) => assert_eq!(j, joint),
             other => panic!("B_θ {b_theta}, ζ {zeta}: {other:?}"),
         }
     }

@@ -629,7 +629,7 @@ impl Krc {
         let (torque_loop, apparent_inertia) = match plant.elastic() {
             Some(joints) => {
                 let spec = config.torque_loop.torque_loop(&joints.motor_inertia)?;
-                (Some(spec.controller(joints)?), spec.apparent_inertia)
+                (Some(spec.controller(joints).map_err(SimError::from)?), spec.apparent_inertia)
             }
             None => (None, Vector7::zeros()),
         };

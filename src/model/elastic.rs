@@ -1,5 +1,8 @@
 //! Flexible joints: each joint a motor, a harmonic drive and a torque sensor in series, in
-//! Spong's reduced model, and the joint-torque loop the KRC closes around them.
+//! Spong's reduced model, and the joint-torque loop the KRC closes around them. The
+//! parameters live here, below both the simulated plant (`crate::sim`, which integrates
+//! them) and the controller's flexible gain check ([`crate::control::FlexibleCheck`], which
+//! linearises them), so that both read one definition.
 //!
 //! # The model
 //!
@@ -37,8 +40,51 @@
 //! clamped link is `√(K / B_θ)`. The loop runs at the KRC's servo rate with `τ_m` held
 //! between its ticks; `τ̇_J` is the sensor torque's rate from the state, `K (θ̇ − q̇)`.
 
-use super::SimError;
 use nalgebra::SVector;
+
+/// Elastic-joint or torque-loop parameters out of range. `Copy`, carrying only numbers (the
+/// simulated plant returns it on its per-step path's set-up, `crate::sim`'s error wraps it).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ElasticError {
+    /// Elastic-joint parameters out of range (see [`ElasticJoints::validate`]).
+    #[error(
+        "elastic joint {joint}: stiffness {stiffness} N·m/rad, damping {damping} N·m·s/rad, \
+         motor inertia {motor_inertia} kg·m²; need 0 < stiffness ≤ 1e8, 0 ≤ damping ≤ 1e4, \
+         0 < motor inertia ≤ 100"
+    )]
+    BadElastic {
+        /// The joint (0-based).
+        joint: usize,
+        /// Its stiffness given.
+        stiffness: f64,
+        /// Its damping given.
+        damping: f64,
+        /// Its motor inertia given.
+        motor_inertia: f64,
+    },
+    /// Torque-loop parameters out of range (see [`TorqueLoop::controller`]).
+    #[error(
+        "torque loop of joint {joint}: apparent inertia {apparent_inertia} kg·m² must be in \
+         (0, {motor_inertia}] (the motor inertia) and the damping ratio {damping_ratio} in 0..=4"
+    )]
+    BadTorqueLoop {
+        /// The joint (0-based).
+        joint: usize,
+        /// `B_θ` given \[kg·m²\].
+        apparent_inertia: f64,
+        /// The joint's `B` \[kg·m²\].
+        motor_inertia: f64,
+        /// `ζ` given.
+        damping_ratio: f64,
+    },
+}
+
+/// The LWR IV+'s reflected motor inertias `B` \[kg·m²\], A1 first: rotor 1e-5 kg·m² times
+/// the gear ratio squared (160, 160, 160, 60, 100, 100, 100), from a public Robotics
+/// Toolbox model of the LWR (`lwr_create.m`, origin unstated): low confidence, ×/÷ 3
+/// (`docs/flexible-joints.md`).
+pub const LWR_MOTOR_INERTIA: [f64; 7] = [0.256, 0.256, 0.256, 0.036, 0.1, 0.1, 0.1];
 
 /// Upper bounds of the parameters (each refused above, naming the joint).
 const MAX_STIFFNESS: f64 = 1e8; // N·m/rad: a rigid joint for any practical purpose
@@ -62,15 +108,15 @@ impl<const N: usize> ElasticJoints<N> {
     /// Checks every value: `0 < K ≤ 1e8`, `0 ≤ D_J ≤ 1e4`, `0 < B ≤ 100`, all finite.
     ///
     /// # Errors
-    /// [`SimError::BadElastic`] naming the joint and the values.
-    pub fn validate(&self) -> Result<(), SimError> {
+    /// [`ElasticError::BadElastic`] naming the joint and the values.
+    pub fn validate(&self) -> Result<(), ElasticError> {
         for j in 0..N {
             let (k, d, b) = (self.stiffness[j], self.damping[j], self.motor_inertia[j]);
             let ok = (k > 0.0 && k <= MAX_STIFFNESS)
                 && (0.0..=MAX_JOINT_DAMPING).contains(&d)
                 && (b > 0.0 && b <= MAX_MOTOR_INERTIA);
             if !ok {
-                return Err(SimError::BadElastic {
+                return Err(ElasticError::BadElastic {
                     joint: j,
                     stiffness: k,
                     damping: d,
@@ -117,9 +163,12 @@ impl<const N: usize> TorqueLoop<N> {
     /// The gains for `joints`.
     ///
     /// # Errors
-    /// [`SimError::BadTorqueLoop`] for a `B_θ` that is not in `(0, B]` or a `ζ` not in
+    /// [`ElasticError::BadTorqueLoop`] for a `B_θ` that is not in `(0, B]` or a `ζ` not in
     /// `0..=4`, naming the joint.
-    pub fn controller(&self, joints: &ElasticJoints<N>) -> Result<TorqueController<N>, SimError> {
+    pub fn controller(
+        &self,
+        joints: &ElasticJoints<N>,
+    ) -> Result<TorqueController<N>, ElasticError> {
         let mut scale = SVector::zeros();
         let mut rate_gain = SVector::zeros();
         for j in 0..N {
@@ -127,7 +176,7 @@ impl<const N: usize> TorqueLoop<N> {
             let b = joints.motor_inertia[j];
             let k = joints.stiffness[j];
             if !(b_theta > 0.0 && b_theta <= b && (0.0..=MAX_TORQUE_DAMPING).contains(&zeta)) {
-                return Err(SimError::BadTorqueLoop {
+                return Err(ElasticError::BadTorqueLoop {
                     joint: j,
                     apparent_inertia: b_theta,
                     motor_inertia: b,
