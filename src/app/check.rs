@@ -5,7 +5,7 @@
 //! | item | PASS | WARN | FAIL |
 //! |---|---|---|---|
 //! | `config` | the configuration loads and everything `lwrd run` builds from it builds | | it does not (the error names the key) |
-//! | `gains` | every level keeps the sampled-data gain margin `controller.gain_margin` at `controller.period` over the workspace ([`crate::control::GainCheck`]); the reason names each level's margin, `ω_n T` and `D T/Λ` | | a level below the margin (its numbers and pose), or the hierarchy does not build |
+//! | `gains` | every level keeps the sampled-data gain margin `controller.gain_margin` at `controller.period` over the workspace ([`crate::control::GainCheck`]), and then the law on the elastic joints behind the KRC's torque loop keeps `robot.elastic.gain_margin` at every corner of `[robot.elastic]`'s ranges at its poses ([`crate::control::FlexibleCheck`]); the reason names each level's margin, `ω_n T` and `D T/Λ`, and the flexible check's worst corner, pose and margin | | a level below the margin (its numbers and pose; the flexible check is then not run), a corner below the flexible margin (the corner, the pose and the margin), or the hierarchy does not build |
 //! | `rt-privileges` | SCHED_FIFO at `rt.priority` (and `rt.cpu`) set on a short-lived thread and read back | refused, `require_rt = false` | refused, `require_rt = true` |
 //! | `memlock` | `mlockall` works (unlimited `RLIMIT_MEMLOCK` or `CAP_IPC_LOCK`) | refused with `require_rt = false`, or `rt.lock_memory = false` | refused, `require_rt = true` |
 //! | `kernel` | PREEMPT_RT (`/sys/kernel/realtime` or `uname -v`) | not, `require_rt = false` | not, `require_rt = true` |
@@ -253,7 +253,7 @@ fn check_gains(config: &DaemonConfig) -> Item {
     match config.gain_check() {
         Err(e) => item("gains", Verdict::Fail, format!("not run: {e}"), json!({})),
         Ok(check) => {
-            let details = serde_json::to_value(&check).unwrap_or(Value::Null);
+            let mut details = serde_json::to_value(&check).unwrap_or(Value::Null);
             let grounds = format!(
                 "at T = {} s over {} poses ({} singular left out), required margin {}: {}",
                 check.period,
@@ -262,9 +262,27 @@ fn check_gains(config: &DaemonConfig) -> Item {
                 check.required,
                 check.summary()
             );
-            match check.verify() {
-                Ok(()) => item("gains", Verdict::Pass, grounds, details),
-                Err(e) => item("gains", Verdict::Fail, format!("{e}; {grounds}"), details),
+            if let Err(e) = check.verify() {
+                // The rigid check is the fast first filter: the flexible one is not run.
+                return item("gains", Verdict::Fail, format!("{e}; {grounds}"), details);
+            }
+            match config.flexible_check() {
+                Err(e) => {
+                    item("gains", Verdict::Fail, format!("flexible check not run: {e}"), details)
+                }
+                Ok(flexible) => {
+                    details["flexible"] = serde_json::to_value(&flexible).unwrap_or(Value::Null);
+                    let grounds = format!(
+                        "{grounds}; flexible (elastic joints behind the torque loop, \
+                         [robot.elastic]), required margin {}: {}",
+                        flexible.required,
+                        flexible.summary()
+                    );
+                    match flexible.verify() {
+                        Ok(()) => item("gains", Verdict::Pass, grounds, details),
+                        Err(e) => item("gains", Verdict::Fail, format!("{e}; {grounds}"), details),
+                    }
+                }
             }
         }
     }

@@ -1,7 +1,7 @@
 //! The configuration file `lwrd.toml` as a whole, and `lwrd config show`.
 //!
 //! One file configures one daemon: the daemon's sections (`[controller]`, `[model]`,
-//! `[session]`, `[safety]`, `[rt]`, `[fri]`, `[trajectory]`: [`DaemonConfig`]), the control
+//! `[robot]`, `[session]`, `[safety]`, `[rt]`, `[fri]`, `[trajectory]`: [`DaemonConfig`]), the control
 //! socket's (`[socket]`: [`SocketConfig`]) and the recorder's (`[record]`:
 //! [`RecordConfig`]). Every command that reads it (`lwrd run`, `demo`, `check`,
 //! `bench loop`, `config show`) takes the same `--set KEY=VALUE` settings on top of it
@@ -27,9 +27,10 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 /// The sections of `lwrd.toml`.
-pub const SECTIONS: [&str; 10] = [
+pub const SECTIONS: [&str; 11] = [
     "controller",
     "model",
+    "robot",
     "session",
     "safety",
     "rt",

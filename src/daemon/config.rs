@@ -24,6 +24,18 @@
 //! urdf = "../models/kuka_lwr4plus.urdf"   # default: the hierarchy file's model
 //! armature = 0.01
 //!
+//! [robot.elastic]                   # the flexible gain check: the robot's joints and torque loop
+//! stiffness = 1e4                    # K [N·m/rad], every joint, [10, 1e8]
+//! # stiffness_range = [3e3, 3e4]     # optional: the check holds at both ends (and their corners)
+//! damping_ratio = 0.02               # ζ_J of each joint's mode, [0, 1]; damping_ratio_range
+//! motor_inertia = [0.256, 0.256, 0.256, 0.036, 0.1, 0.1, 0.1]   # B [kg·m²], [1e-6, 100]
+//! # motor_inertia_factor_range = [0.333, 3.0]   # a factor on every B, [0.01, 100]
+//! torque_gain = 2.0                  # k_T (B_θ = B / (1 + k_T)), [0, 100]; torque_gain_range
+//! torque_damping_ratio = 0.7         # ζ of the torque loop, [0, 4]; torque_damping_ratio_range
+//! servo_rate = 3000.0                # Hz, the torque loop's rate, [100, 1e5]; servo_rate_range
+//! poses = 8                          # the first poses of the rigid check's sequence, 1..=1000
+//! gain_margin = 1.25                 # every corner at every pose, [1, 100]
+//!
 //! [session]
 //! blend_time = 0.5                   # s, torque blended in at engage and out at stop
 //! silence_timeout = 1.0              # s without a measurement: the FRI session ends
@@ -46,8 +58,8 @@
 
 use super::session::{GravityCompensation, N, SessionConfig};
 use crate::control::{
-    Controller, GainCheck, Hierarchy, HierarchyConfig, Law, SampledData, Singularity,
-    VelocityEstimator,
+    Controller, ElasticRange, FlexibleCheck, GainCheck, Hierarchy, HierarchyConfig, Law,
+    SampledData, Singularity, Span, VelocityEstimator,
 };
 use crate::model::{Model, ModelConfig};
 use fri_protocol::Quality;
@@ -158,6 +170,115 @@ fn yes() -> bool {
 }
 fn case_one() -> u8 {
     1
+}
+
+/// `[robot]`: what the daemon knows of the robot beyond its rigid model.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSection {
+    /// `[robot.elastic]`.
+    #[serde(default)]
+    pub elastic: ElasticSection,
+}
+
+/// `[robot.elastic]`: the elastic joints and the KRC's torque loop for the flexible gain
+/// check ([`FlexibleCheck`]), each a nominal value and an optional range `[min, max]` the
+/// check holds over (`docs/flexible-joints.md`, `docs/configuration.md`).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ElasticSection {
+    /// `K` of every joint \[N·m/rad\].
+    pub stiffness: f64,
+    /// Its range \[N·m/rad\].
+    pub stiffness_range: Option<[f64; 2]>,
+    /// `ζ_J` of each joint's mode.
+    pub damping_ratio: f64,
+    /// Its range.
+    pub damping_ratio_range: Option<[f64; 2]>,
+    /// `B` per joint \[kg·m²\].
+    pub motor_inertia: Vec<f64>,
+    /// The range of a factor on every `B` (nominal 1).
+    pub motor_inertia_factor_range: Option<[f64; 2]>,
+    /// `k_T`.
+    pub torque_gain: f64,
+    /// Its range.
+    pub torque_gain_range: Option<[f64; 2]>,
+    /// `ζ` of the torque loop.
+    pub torque_damping_ratio: f64,
+    /// Its range.
+    pub torque_damping_ratio_range: Option<[f64; 2]>,
+    /// The torque loop's rate \[Hz\].
+    pub servo_rate: f64,
+    /// Its range \[Hz\].
+    pub servo_rate_range: Option<[f64; 2]>,
+    /// Poses checked (the first of the rigid check's sequence).
+    pub poses: usize,
+    /// The margin required.
+    pub gain_margin: f64,
+}
+
+impl Default for ElasticSection {
+    fn default() -> Self {
+        Self {
+            stiffness: 1e4,
+            stiffness_range: None,
+            damping_ratio: 0.02,
+            damping_ratio_range: None,
+            motor_inertia: crate::model::LWR_MOTOR_INERTIA.to_vec(),
+            motor_inertia_factor_range: None,
+            torque_gain: 2.0,
+            torque_gain_range: None,
+            torque_damping_ratio: 0.7,
+            torque_damping_ratio_range: None,
+            servo_rate: 3000.0,
+            servo_rate_range: None,
+            poses: 8,
+            gain_margin: SampledData::DEFAULT_GAIN_MARGIN,
+        }
+    }
+}
+
+impl ElasticSection {
+    /// The check's parameters.
+    ///
+    /// # Errors
+    /// [`ConfigError::Value`] naming `robot.elastic.…` and the value.
+    pub fn range(&self) -> Result<ElasticRange<N>, ConfigError> {
+        let span = |nominal: f64, range: Option<[f64; 2]>| {
+            let [min, max] = range.unwrap_or([nominal, nominal]);
+            Span::new(nominal, min, max)
+        };
+        let motor_inertia: [f64; N] = self.motor_inertia.as_slice().try_into().map_err(|_| {
+            value(
+                "robot.elastic.motor_inertia",
+                &self.motor_inertia,
+                &format!("give one value per joint ({N}) [kg·m²]"),
+            )
+        })?;
+        let range = ElasticRange {
+            stiffness: span(self.stiffness, self.stiffness_range),
+            damping_ratio: span(self.damping_ratio, self.damping_ratio_range),
+            motor_inertia,
+            motor_inertia_factor: span(1.0, self.motor_inertia_factor_range),
+            torque_gain: span(self.torque_gain, self.torque_gain_range),
+            torque_damping_ratio: span(self.torque_damping_ratio, self.torque_damping_ratio_range),
+            servo_rate: span(self.servo_rate, self.servo_rate_range),
+            poses: self.poses,
+            gain_margin: self.gain_margin,
+        };
+        range.validate().map_err(|e| prefixed("robot.elastic", e))?;
+        Ok(range)
+    }
+}
+
+/// A controller's configuration error with its key under `section`.
+fn prefixed(section: &str, e: crate::control::ControlError) -> ConfigError {
+    match e {
+        crate::control::ControlError::Config { key, value, reason } => {
+            ConfigError::Value { key: format!("{section}.{key}"), value, reason }
+        }
+        other => ConfigError::Control(other),
+    }
 }
 
 /// `[session]`.
@@ -281,6 +402,9 @@ pub struct DaemonConfig {
     /// `[model]` (optional).
     #[serde(default)]
     pub model: Option<ModelConfig>,
+    /// `[robot]`: the elastic joints and torque loop for the flexible gain check.
+    #[serde(default)]
+    pub robot: RobotSection,
     /// `[session]`.
     #[serde(default)]
     pub session: SessionSection,
@@ -396,16 +520,23 @@ impl DaemonConfig {
         };
         let sampled =
             SampledData::new(c.period, c.gain_margin, cutoff, c.latency, c.gain_check_poses);
-        sampled.map_err(|e| match e {
-            crate::control::ControlError::Config { key, value, reason } => {
-                ConfigError::Value { key: format!("controller.{key}"), value, reason }
-            }
-            other => ConfigError::Control(other),
-        })
+        sampled.map_err(|e| prefixed("controller", e))
+    }
+
+    /// The flexible gain check of the file's hierarchy, law and period over
+    /// `[robot.elastic]`'s corners, passed or not (`lwrd check`).
+    ///
+    /// # Errors
+    /// [`ConfigError`] when the model, the hierarchy or the check's settings do not build.
+    pub fn flexible_check(&self) -> Result<FlexibleCheck, ConfigError> {
+        let (model, hierarchy, law) = self.controller_parts()?;
+        let elastic = self.robot.elastic.range()?;
+        Ok(FlexibleCheck::run(&model, &hierarchy, law, &self.sampled_data()?, &elastic)?)
     }
 
     /// Builds the controller, the velocity estimator and the session from the file,
-    /// checking every value (the gains by the sampled-data check, [`GainCheck`]).
+    /// checking every value (the gains by the sampled-data check, [`GainCheck`], and when it
+    /// passes by the flexible check over `[robot.elastic]`, [`FlexibleCheck`]).
     ///
     /// # Errors
     /// [`ConfigError`] naming the key and value (or the model's / hierarchy's error).
@@ -432,6 +563,8 @@ impl DaemonConfig {
         let sampled = self.sampled_data()?;
         let velocity = VelocityEstimator::new(sampled.velocity_cutoff_hz)?;
         GainCheck::run(&model, &hierarchy, law, &sampled).verify()?;
+        let elastic = self.robot.elastic.range()?;
+        FlexibleCheck::run(&model, &hierarchy, law, &sampled, &elastic)?.verify()?;
         let mut controller = Controller::new(model.clone(), hierarchy, law);
         controller.set_singularity(singularity);
 

@@ -7,7 +7,7 @@ use super::cycle::{
     self, CycleRecord, Exit, FaultOutput, FaultReport, LoopCommand, ScheduledPlan, Status,
 };
 use super::session::{N, Request, State};
-use crate::control::{Desired, Gains, Hierarchy, Law, SampledData};
+use crate::control::{Desired, ElasticRange, Gains, Hierarchy, Law, SampledData};
 use crate::model::Model;
 use crate::rt::{self, FriSocket, HostEnd, RtReport, RtThread};
 use crate::trajectory::{Plan, Summary, TrajectoryError, TrajectoryLimits, Upload};
@@ -78,6 +78,7 @@ pub struct Daemon {
     hierarchy: Hierarchy<N>,
     law: Law,
     sampled: SampledData,
+    elastic: ElasticRange<N>,
     limits: TrajectoryLimits,
     switch_lead: f64,
 }
@@ -148,6 +149,7 @@ impl Daemon {
         let hierarchy = session.controller().hierarchy().clone();
         let law = session.controller().law();
         let sampled = config.sampled_data()?;
+        let elastic = config.robot.elastic.range()?;
         let rt_model = model.clone();
         let socket = FriSocket::bind(&config.fri)?;
         let local = socket.local_addr();
@@ -172,6 +174,7 @@ impl Daemon {
             hierarchy,
             law,
             sampled,
+            elastic,
             limits: config.trajectory,
             switch_lead: DEFAULT_SWITCH_LEAD,
         })
@@ -308,6 +311,12 @@ impl Daemon {
     /// What the sampled-data check of new gains assumes about the loop.
     pub fn sampled_data(&self) -> &SampledData {
         &self.sampled
+    }
+
+    /// The elastic joints and torque loop the flexible check of new gains runs over
+    /// (`[robot.elastic]`).
+    pub fn elastic_range(&self) -> &ElasticRange<N> {
+        &self.elastic
     }
 
     /// Ramps the controller's gains to `gains` over `ramp` seconds.

@@ -10,8 +10,8 @@ mod host;
 mod session;
 
 pub use config::{
-    ConfigError, ControllerSection, DaemonConfig, SILENCE_TIMEOUT, START_TIMEOUT, SafetySection,
-    SessionSection,
+    ConfigError, ControllerSection, DaemonConfig, ElasticSection, RobotSection, SILENCE_TIMEOUT,
+    START_TIMEOUT, SafetySection, SessionSection,
 };
 pub use cycle::{
     CyclePhases, CycleRecord, Evidence, Exit, FAULT_EVIDENCE, FaultInput, FaultOutput, FaultReport,

@@ -214,6 +214,7 @@ impl Hub {
                     limits: *daemon.trajectory_limits(),
                     law: daemon.law(),
                     sampled: *daemon.sampled_data(),
+                    elastic: *daemon.elastic_range(),
                 });
                 let mut hub = State_ {
                     planner,
@@ -501,12 +502,13 @@ impl State_ {
             }
             Done::Gains { result, gains } => {
                 let NewGains { gains, ramp, reply, .. } = *gains;
-                let _ = reply.send(result.and_then(|check| {
+                let _ = reply.send(result.and_then(|(check, flexible)| {
                     self.daemon.set_gains(gains, ramp).map_err(busy)?;
                     Ok(json!({
                         "ramp": ramp,
                         "gains": gains.summary(self.daemon.hierarchy()),
                         "gain_check": check,
+                        "flexible_check": flexible,
                     }))
                 }));
                 self.release(Prepared::Gains);

@@ -1,7 +1,8 @@
 //! The planner: the worker thread that does the socket's work whose cost grows with the
 //! input or waits on the disk — parsing an upload, building and densely checking its plan,
 //! preparing a plan to start (its approach built and checked, and the copy the daemon keeps
-//! of what runs), the sampled-data check of new gains (tens of ms on the LWR), opening a
+//! of what runs), the sampled-data check of new gains (tens of ms on the LWR) and, when it
+//! passes, their flexible check over `[robot.elastic]` (tens of ms with the defaults), opening a
 //! recording's first file and finishing a recording (its queue written out, the file
 //! closed) — so that the hub goes on answering, publishing the status and feeding the
 //! watchdog meanwhile. Jobs are done one at a time, in the order they came; each comes back
@@ -9,7 +10,10 @@
 
 use super::hub::trajectory_error;
 use super::protocol::{ErrorCode, RpcError, UploadParams};
-use crate::control::{ControlError, Desired, GainCheck, Gains, Hierarchy, Law, SampledData};
+use crate::control::{
+    ControlError, Desired, ElasticRange, FlexibleCheck, GainCheck, Gains, Hierarchy, Law,
+    SampledData,
+};
 use crate::daemon::{N, Status};
 use crate::model::Model;
 use crate::record::{RecordConfig, RecordError, RecordSummary, Recorder, RecordingInfo};
@@ -34,7 +38,7 @@ pub(super) enum Job {
     /// Make the plan of trajectory `id` begin at `from`, directly or over an approach of
     /// `blend` seconds.
     Start { id: u64, plan: SharedPlan, from: Box<Desired<N>>, blend: Option<f64>, start: Started },
-    /// Run the sampled-data check of `gains`.
+    /// Run the sampled-data check of `gains`, then (if it passes) the flexible one.
     Gains(Box<NewGains>),
     /// Open a recording (its directory, first file, queue and thread).
     Open { config: Box<RecordConfig>, info: Box<RecordingInfo>, backlog: Backlog, reply: Reply },
@@ -77,8 +81,8 @@ pub(super) enum Done {
     },
     /// A plan to hand to the RT thread and the copy to keep of it, or what was wrong.
     Start { id: u64, result: Result<(Plan<N>, Plan<N>), RpcError>, start: Started },
-    /// The check of new gains, passed or not.
-    Gains { result: Result<GainCheck, RpcError>, gains: Box<NewGains> },
+    /// The checks of new gains (the rigid one, then the flexible one), passed or not.
+    Gains { result: Result<(GainCheck, FlexibleCheck), RpcError>, gains: Box<NewGains> },
     /// A recording opened with `config`, or why not.
     Open { result: Result<Box<Recorder>, RpcError>, config: Box<RecordConfig>, reply: Reply },
     /// A recording finished, or why not.
@@ -97,6 +101,8 @@ pub(super) struct Basis {
     pub law: Law,
     /// The loop's period, latency and margins, for the gain check.
     pub sampled: SampledData,
+    /// The elastic joints and torque loop, for the flexible check.
+    pub elastic: ElasticRange<N>,
 }
 
 /// The planner thread's handle; the thread ends when this is dropped (after the job it is
@@ -120,7 +126,7 @@ impl Planner {
         std::thread::Builder::new()
             .name("lwrd-planner".into())
             .spawn(move || {
-                let Basis { hierarchy, model, limits, law, sampled } = basis;
+                let Basis { hierarchy, model, limits, law, sampled, elastic } = basis;
                 for job in inbox {
                     let done = match job {
                         Job::Upload { params, taught, reply } => {
@@ -153,7 +159,12 @@ impl Planner {
                                 checked.set_gains(&gains.gains);
                                 let check = GainCheck::run(&model, &checked, law, &sampled);
                                 check.verify().map_err(|e| margin_error(&e, &gains.named))?;
-                                Ok(check)
+                                // The rigid check is the fast first filter; then the flexible.
+                                let flexible =
+                                    FlexibleCheck::run(&model, &checked, law, &sampled, &elastic)
+                                        .and_then(|f| f.verify().map(|()| f))
+                                        .map_err(|e| margin_error(&e, &gains.named))?;
+                                Ok((check, flexible))
                             });
                             Done::Gains { result, gains }
                         }
@@ -212,7 +223,8 @@ fn guarded<T>(code: ErrorCode, f: impl FnOnce() -> Result<T, RpcError>) -> Resul
 }
 
 /// A failed gain check as `invalid_gains`, pointing at the request's entry for the level
-/// (`named`: the levels the request named, in its order).
+/// (`named`: the levels the request named, in its order); a failed flexible check, which
+/// names a corner of `[robot.elastic]` and no level, at `params.levels`.
 fn margin_error(e: &ControlError, named: &[usize]) -> RpcError {
     let level = match e {
         ControlError::GainMargin { level, .. } => *level,

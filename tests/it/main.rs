@@ -15,6 +15,7 @@ mod bench_loop;
 mod cli_control;
 mod cli_model;
 mod control_config;
+mod control_flexible;
 mod control_gains;
 mod control_law;
 mod control_no_alloc;
