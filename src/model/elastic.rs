@@ -1,8 +1,8 @@
 //! Flexible joints: each joint a motor, a harmonic drive and a torque sensor in series, in
 //! Spong's reduced model, and the joint-torque loop the KRC closes around them. The
-//! parameters live here, below both the simulated plant (`crate::sim`, which integrates
-//! them) and the controller's flexible gain check ([`crate::control::FlexibleCheck`], which
-//! linearises them), so that both read one definition.
+//! parameters live here, below both the simulated plant (the `sim` room, which integrates
+//! them) and the controller's flexible gain check (`FlexibleCheck` of the `control` room,
+//! which linearises them), so that both read one definition.
 //!
 //! # The model
 //!
@@ -43,7 +43,7 @@
 use nalgebra::SVector;
 
 /// Elastic-joint or torque-loop parameters out of range. `Copy`, carrying only numbers (the
-/// simulated plant returns it on its per-step path's set-up, `crate::sim`'s error wraps it).
+/// simulated plant's error wraps it).
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ElasticError {

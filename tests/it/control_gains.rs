@@ -177,11 +177,13 @@ fn set_gains_refuses_gains_out_of_their_bounds() {
     let (field, m) = refused(&mut c, fast);
     assert_eq!(field.as_deref(), Some("params.levels[2]"), "{m}");
     assert!(m.contains("level 2 (tcp orientation): gain margin") && m.contains("ω_n T"), "{m}");
-    // Nothing changed; a good change is answered with its check.
+    // Nothing changed; a good change is answered with its check. (1200 N/m on level 1, the
+    // value here before the flexible check, passes the rigid check but not the flexible one:
+    // a slowly growing mode at a pose of the workspace, tests/it/control_flexible.rs.)
     let status = c.call("status", None).unwrap();
     assert_eq!(status["state"], "Running", "{status}");
     let g =
-        c.call("set_gains", Some(json!({"levels": [{"level": 1, "stiffness": 1200.0}]}))).unwrap();
+        c.call("set_gains", Some(json!({"levels": [{"level": 1, "stiffness": 2000.0}]}))).unwrap();
     assert_eq!(g["gains"][1]["stiffness"], json!([200.0, 200.0, 200.0]), "{g}");
     assert!(g["gain_check"]["levels"][0]["margin"].as_f64().unwrap() >= 2.0, "{g}");
 }
