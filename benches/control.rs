@@ -2,7 +2,10 @@
 //! Ott start pose with a non-zero joint velocity and a moving target, and its stages: the
 //! fused model sweep, the decoupling (`G` factorisation, `B`, `Ḃ`, `J̄`, `J̄̇`, `μ`), and the
 //! whole step (sweep + task rows + decoupling + damping design + law). Also the baseline and
-//! the planar robot's five levels.
+//! the planar robot's five levels. And the gain checks of the shipped `config/lwrd.toml`
+//! (what `set_gains` runs on the planner thread): the rigid sampled-data check, the
+//! flexible check with the default `[robot.elastic]`, and the flexible check over the
+//! documented ranges of `docs/flexible-joints.md` (65 corners).
 //!
 //! `cargo bench --bench control -- --warm-up-time 1 --measurement-time 3`
 
@@ -87,5 +90,35 @@ fn bench_planar(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_lwr, bench_planar);
+fn bench_gain_checks(c: &mut Criterion) {
+    use lwrd::control::{ElasticRange, FlexibleCheck, GainCheck, Span};
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config/lwrd.toml");
+    let config = lwrd::app::config::Config::load(&path, &[]).unwrap().daemon;
+    let (model, hierarchy, law) = config.controller_parts().unwrap();
+    let sampled = config.sampled_data().unwrap();
+    let elastic = config.robot.elastic.range().unwrap();
+    let documented = ElasticRange {
+        stiffness: Span::new(1e4, 3e3, 3e4),
+        damping_ratio: Span::new(0.02, 0.005, 0.1),
+        motor_inertia_factor: Span::new(1.0, 1.0 / 3.0, 3.0),
+        torque_gain: Span::new(2.0, 0.0, 10.0),
+        torque_damping_ratio: Span::new(0.7, 0.3, 1.0),
+        servo_rate: Span::new(3000.0, 2000.0, 4000.0),
+        ..elastic
+    };
+    let mut group = c.benchmark_group("gain_check_lwr");
+    group.sample_size(10);
+    group.bench_function("rigid", |b| {
+        b.iter(|| black_box(GainCheck::run(&model, &hierarchy, law, &sampled)))
+    });
+    for (name, range) in [("flexible_default", elastic), ("flexible_documented_ranges", documented)]
+    {
+        group.bench_function(name, |b| {
+            b.iter(|| black_box(FlexibleCheck::run(&model, &hierarchy, law, &sampled, &range)))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_lwr, bench_planar, bench_gain_checks);
 criterion_main!(benches);

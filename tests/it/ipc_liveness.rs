@@ -78,11 +78,11 @@ fn status_is_answered_while_new_gains_are_checked() {
     wait_state(&mut c, "Monitoring");
     let mut setter = rig.client();
     let (result, took, answered, slowest) = poll_while(&mut c, move || {
-        setter.call("set_gains", Some(json!({"levels": [{"level": 1, "stiffness": 1200.0}]})))
+        setter.call("set_gains", Some(json!({"levels": [{"level": 1, "stiffness": 2000.0}]})))
     });
     let answer = result.expect("the gains are in bounds and pass the check");
     assert_eq!(answer["gain_check"]["poses"], 20_000, "{answer}");
-    assert!(answer["gains"].to_string().contains("1200"), "{answer}");
+    assert!(answer["gains"].to_string().contains("2000"), "{answer}");
     eprintln!(
         "gains checked in {took:?}; {answered} status answers meanwhile, slowest {slowest:?}"
     );

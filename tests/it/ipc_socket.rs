@@ -86,9 +86,9 @@ fn every_method_over_the_wire() {
     let bad = json!({"levels": [{"level": 3, "damping_ratio": 0.7}]});
     let (e, _, m) = code(c.call("set_gains", Some(bad)).unwrap_err());
     assert!(e == ErrorCode::InvalidGains && m.contains("constant damping"), "{m}");
-    let good = json!({"levels": [{"level": 1, "stiffness": 1200.0}], "ramp": 0.5});
+    let good = json!({"levels": [{"level": 1, "stiffness": 2000.0}], "ramp": 0.5});
     let g = c.call("set_gains", Some(good)).unwrap();
-    assert_eq!(g["gains"][0]["stiffness"], json!([1200.0, 1200.0, 1200.0]), "{g}");
+    assert_eq!(g["gains"][0]["stiffness"], json!([2000.0, 2000.0, 2000.0]), "{g}");
 
     // Stop: decelerates to a hold within stop_time (1 s), still Running.
     c.call("stop", None).unwrap();

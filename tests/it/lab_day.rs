@@ -158,7 +158,7 @@ fn a_lab_day_loses_no_cycle_and_keeps_its_counters_consistent() {
     let joints = upload(&mut c, "config/trajectory-joints.csv");
     c.call("start", Some(json!({"id": exp1}))).unwrap();
     trajectory_time_past(&mut c, &exp1, 1.0);
-    c.call("set_gains", Some(json!({"levels": [{"level": 1, "stiffness": 1200.0}], "ramp": 0.5})))
+    c.call("set_gains", Some(json!({"levels": [{"level": 1, "stiffness": 2000.0}], "ramp": 0.5})))
         .unwrap();
     trajectory_time_past(&mut c, &exp1, 2.0);
     c.call("start", Some(json!({"id": joints, "blend": 2.0}))).unwrap();
