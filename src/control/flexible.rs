@@ -605,8 +605,8 @@ impl Corner {
     /// Whether the KRC's torque loop of `joints` alone is stable on each joint's own mode:
     /// the two-mass system of its motor `B_j` and a link of inertia `1 / (M⁻¹)_jj`
     /// (`link_inverse_inertia`, at the pose) with `τ_d = 0`, at `ticks` per `period`. In the
-    /// spring's deflection `δ = θ − q` it is `δ̈ = τ_m / B − (1/B + (M⁻¹)_jj) τ_J`, `τ_J = K δ
-    /// + D_J δ̇`, `τ_m = (1 − S) τ_J − k_s K δ̇` held over a tick: both poles of each joint
+    /// spring's deflection `δ = θ − q` it is `δ̈ = τ_m / B − (1/B + (M⁻¹)_jj) τ_J`,
+    /// `τ_J = K δ + D_J δ̇`, `τ_m = (1 − S) τ_J − k_s K δ̇` held over a tick: both poles of each joint
     /// must lie inside the unit circle. A corner where they do not is no robot a KRC runs (the
     /// KRC's decentralised loop would be unstable without lwrd): the check leaves it out and
     /// counts it.

@@ -72,7 +72,7 @@ fn the_start_up_check_refuses_a_torque_gain_range_that_breaks_the_loop() {
     shipped.build().expect("the shipped file passes both checks");
     let low = daemon_config(|c| c.robot.elastic.torque_gain_range = Some([1.5, 10.0]));
     assert!(low.gain_check().unwrap().passed(), "the rigid check passes it");
-    let e = low.build().err().expect("refused").to_string();
+    let e = low.build().expect_err("refused").to_string();
     assert!(
         e.contains("the flexible gain check fails at torque_gain = 1.5 (pose ")
             && e.contains("< required 1.25"),
@@ -120,7 +120,7 @@ fn the_start_up_check_refuses_a_torque_gain_range_that_breaks_the_loop() {
             "0.5",
         ),
     ] {
-        let e = daemon_config(|c| edit(c)).build().err().expect("refused").to_string();
+        let e = daemon_config(|c| edit(c)).build().expect_err("refused").to_string();
         assert!(e.starts_with(&format!("{key} = {value}: ")), "{e}");
     }
 }
