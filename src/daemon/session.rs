@@ -300,9 +300,9 @@ pub enum Cancel {
     },
     /// The KRC runs FRI at a period the gains have not been checked at (yet).
     #[error(
-        "the KRC runs FRI at {period_ms} ms and the gains were checked at {checked_ms} ms: no \
-         engage until they pass the sampled-data check at {period_ms} ms (the status says \
-         whether they did)"
+        "the KRC runs FRI at {period_ms:.3} ms and the gains were checked at {checked_ms:.3} \
+         ms: no engage until they pass the sampled-data check at {period_ms:.3} ms (the \
+         status says whether they did)"
     )]
     PeriodUnchecked {
         /// The KRC's period (`desiredCmdSampleTime`) \[ms\].
@@ -982,8 +982,7 @@ impl Session {
                 .into_iter()
                 .find(|t| *t > 0.0 && *t <= 0.1); // FRI runs at 1 to 100 ms
         if let Some(t) = reported {
-            // An f32 of whole milliseconds: to the microsecond, 1 ms is 0.001 exactly.
-            self.period = (f64::from(t) * 1e6).round() * 1e-6;
+            self.period = f64::from(t);
         }
         let dt = self.period * f64::from(gap + 1);
         // The session's clock is the robot's: measurement periods, gaps included, from 0 at

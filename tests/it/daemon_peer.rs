@@ -102,7 +102,7 @@ fn stanford_program_at(period_ms: u32) {
     d.request(Request::Start).unwrap();
     let engaged = d.wait_for("running", long, &mut record, |s| s.state == State::Running).unwrap();
     assert!((engaged.period - f64::from(period_ms) * 1e-3).abs() < 1e-9, "{}", engaged.period);
-    assert_eq!(engaged.period, engaged.checked_period);
+    assert!((engaged.period - engaged.checked_period).abs() < 1e-7, "checked at the KRC's");
     let faulted =
         d.wait_for("the cut's fault", long, &mut record, |s| s.state == State::Faulted).unwrap();
     assert!(

@@ -797,25 +797,64 @@ fn a_jump_ahead_past_silence_timeout_restarts_the_session_and_one_within_it_is_m
     }
 }
 
+/// A measurement reporting `period` \[s\] as both sample times (what the KRC sends).
+fn at_period(krc: &mut Krc, period: f32) -> MsrDatagram {
+    let mut msr = krc.msr();
+    msr.interface.desired_msr_sample_time = period;
+    msr.interface.desired_cmd_sample_time = period;
+    msr
+}
+
 #[test]
 fn the_clock_runs_at_the_period_the_krc_reports() {
     // friOpen(2), as the Stanford FRI-Library's KRL program opens it: 2 ms a measurement.
     let (mut s, mut krc) = (session(), Krc::new());
-    let mut msr = krc.msr();
-    msr.interface.desired_msr_sample_time = 0.002;
-    s.on_measurement(&msr, None);
+    s.on_measurement(&at_period(&mut krc, 0.002), None);
     assert!((s.period() - 0.002).abs() < 1e-6, "{}", s.period());
     for _ in 0..10 {
-        let mut msr = krc.msr();
-        msr.interface.desired_msr_sample_time = 0.002;
-        s.on_measurement(&msr, None);
+        s.on_measurement(&at_period(&mut krc, 0.002), None);
     }
     assert!((s.time() - 0.020).abs() < 1e-6, "10 measurements of 2 ms: {}", s.time());
-    // A datagram without a period keeps the last one.
-    let mut msr = krc.msr();
-    msr.interface.desired_msr_sample_time = 0.0;
+    // A datagram without a period (or with one FRI cannot have) keeps the last one.
+    for bad in [0.0, -0.001, 0.5, f32::INFINITY] {
+        s.on_measurement(&at_period(&mut krc, bad), None);
+    }
+    assert!((s.period() - 0.002).abs() < 1e-6 && (s.time() - 0.028).abs() < 1e-6);
+    // The command period decides where the two differ.
+    let mut msr = at_period(&mut krc, 0.002);
+    msr.interface.desired_cmd_sample_time = 0.003;
     s.on_measurement(&msr, None);
-    assert!((s.period() - 0.002).abs() < 1e-6 && (s.time() - 0.022).abs() < 1e-6);
+    assert!((s.period() - 0.003).abs() < 1e-6, "{}", s.period());
+}
+
+#[test]
+fn an_engage_at_a_period_the_gains_were_not_checked_at_waits_for_their_approval() {
+    // Checked at 1 ms (controller.period); the KRC opened FRI at 2 ms.
+    let (mut s, mut krc) = (session(), Krc::new());
+    s.on_measurement(&at_period(&mut krc, 0.002), None);
+    s.request(Request::Start);
+    let cmd = s.on_measurement(&at_period(&mut krc, 0.002), None).unwrap();
+    assert_eq!(s.state(), State::Monitoring, "not started");
+    assert_eq!(cmd.krl.int_data[krl::REQUEST_INDEX], krl::REQUEST_STOP);
+    let last = s.last_request().unwrap();
+    let lwrd::daemon::Outcome::Cancelled(why) = last.outcome else { panic!("{last:?}") };
+    let message = why.to_string();
+    assert!(
+        message.contains("at 2.000 ms") && message.contains("checked at 1.000 ms"),
+        "{message}"
+    );
+    // Approved (the gains passed the check at 2 ms): the engage goes through.
+    s.approve_period(0.002);
+    s.request(Request::Start);
+    s.on_measurement(&at_period(&mut krc, 0.002), None);
+    assert_eq!(s.state(), State::Starting);
+    // Within a float's rounding of the checked period is the same period.
+    let (mut s, mut krc) = (session(), Krc::new());
+    s.approve_period(0.002);
+    s.on_measurement(&at_period(&mut krc, 0.002_f32), None);
+    s.request(Request::Start);
+    s.on_measurement(&at_period(&mut krc, 0.002_f32), None);
+    assert_eq!(s.state(), State::Starting, "0.002 as an f32 is 2 ms");
 }
 
 #[test]
@@ -1022,6 +1061,7 @@ const EXACT_PERIOD: f32 = 0.000_976_562_5;
 /// Engages `s` against a KRC reporting [`EXACT_PERIOD`], until Running; the KRC.
 fn running_exact(s: &mut Session) -> Krc {
     let mut krc = Krc::new();
+    s.approve_period(f64::from(EXACT_PERIOD));
     step_exact(s, &mut krc);
     s.request(Request::Start);
     krc.state = FriState::Command;
@@ -1034,9 +1074,7 @@ fn running_exact(s: &mut Session) -> Krc {
 
 /// One measurement of a KRC reporting [`EXACT_PERIOD`]; its answer.
 fn step_exact(s: &mut Session, krc: &mut Krc) -> fri_protocol::CmdDatagram {
-    let mut msr = krc.msr();
-    msr.interface.desired_msr_sample_time = EXACT_PERIOD;
-    s.on_measurement(&msr, None).unwrap()
+    s.on_measurement(&at_period(krc, EXACT_PERIOD), None).unwrap()
 }
 
 #[test]
