@@ -115,6 +115,27 @@ impl SampledData {
         Ok(Self { period, gain_margin, velocity_cutoff_hz, latency, poses })
     }
 
+    /// The same loop at another FRI period \[s\] (the one the KRC reports): the latency
+    /// is kept (at most the new period), the velocity cutoff kept while below the new
+    /// Nyquist frequency.
+    ///
+    /// # Errors
+    /// [`ControlError::Config`] for a period outside [0.1 ms, 100 ms], or a cutoff above
+    /// the new Nyquist frequency, naming the period.
+    pub fn at_period(&self, period: f64) -> Result<Self, ControlError> {
+        if let Some(f) = self.velocity_cutoff_hz
+            && f > 0.5 / period
+        {
+            return Err(ControlError::Config {
+                key: "velocity_cutoff_hz".into(),
+                value: f.to_string(),
+                reason: format!("above the Nyquist frequency {} Hz of {period} s", 0.5 / period),
+            });
+        }
+        let latency = self.latency.min(period);
+        Self::new(period, self.gain_margin, self.velocity_cutoff_hz, latency, self.poses)
+    }
+
     /// The low-pass coefficient `α` (1 without a filter).
     fn alpha(&self) -> f64 {
         self.velocity_cutoff_hz

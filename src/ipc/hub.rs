@@ -166,6 +166,25 @@ struct State_ {
     epoch: u64,
     /// While teaching: the motion sampled, if recorded.
     teach: Option<Option<Taught>>,
+    /// The gains' check at the FRI period the KRC reports.
+    period: PeriodCheck,
+}
+
+/// Where the gains stand at the KRC's FRI period: the period they passed the checks at, a
+/// check under way on the planner, the last period they failed at and why.
+#[derive(Debug, Clone, PartialEq)]
+struct PeriodCheck {
+    /// \[s\]
+    checked: f64,
+    /// \[s\]
+    pending: Option<f64>,
+    /// \[s\], and the check's message.
+    refused: Option<(f64, String)>,
+}
+
+/// Two FRI periods \[s\] are the same within a float's rounding (the KRC sends f32).
+fn same_period(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-7
 }
 
 /// The requests prepared one at a time by the planner.
@@ -222,6 +241,11 @@ impl Hub {
                     deferred: VecDeque::new(),
                     epoch: 0,
                     teach: None,
+                    period: PeriodCheck {
+                        checked: daemon.sampled_data().period,
+                        pending: None,
+                        refused: None,
+                    },
                     daemon,
                     config,
                     uploads: BTreeMap::new(),
@@ -256,6 +280,7 @@ impl Hub {
                         rec.status(&status);
                     }
                     hub.log_changes(&status);
+                    hub.check_period(&status);
                     if let Some(w) = &mut watchdog
                         && let Err(e) = w.tick(status.iterations, Instant::now())
                     {
@@ -350,6 +375,25 @@ pub(super) fn trajectory_error(e: &TrajectoryError, prefix: &str) -> RpcError {
 }
 
 impl State_ {
+    /// A KRC reporting an FRI period the gains have not been checked at (friOpen at 2 ms,
+    /// say): their checks at it go to the planner; passed, the RT thread may engage there.
+    fn check_period(&mut self, status: &Status) {
+        // An f32 of the KRC's milliseconds, to the microsecond (2 ms is 0.002).
+        let (p, c) = ((status.period * 1e6).round() * 1e-6, &self.period);
+        let refused = c.refused.as_ref().is_some_and(|(r, _)| same_period(*r, p));
+        if !status.fri_live || same_period(p, c.checked) || c.pending.is_some() || refused {
+            return;
+        }
+        tracing::info!(
+            period_ms = p * 1e3,
+            checked_ms = c.checked * 1e3,
+            "the KRC runs FRI at another period: checking the gains there"
+        );
+        self.period.pending = Some(p);
+        let gains = Box::new(self.daemon.gains());
+        self.planner.submit(Job::Period { period: p, gains });
+    }
+
     fn log_changes(&mut self, status: &Status) {
         if status.state != self.last_state {
             match status.fault {
@@ -513,6 +557,25 @@ impl State_ {
                 }));
                 self.release(Prepared::Gains);
             }
+            Done::Period { period, result } => {
+                self.period.pending = None;
+                match result {
+                    Ok(()) => {
+                        tracing::info!(period_ms = period * 1e3, "the gains pass at this period");
+                        self.period = PeriodCheck { checked: period, pending: None, refused: None };
+                        if let Err(e) = self.daemon.command(LoopCommand::ApprovePeriod(period)) {
+                            tracing::warn!("approving the period: {e}");
+                        }
+                    }
+                    Err(message) => {
+                        tracing::error!(
+                            period_ms = period * 1e3,
+                            "the KRC runs FRI at a period the gains do not hold at: {message}"
+                        );
+                        self.period.refused = Some((period, message));
+                    }
+                }
+            }
             Done::Open { result, config, reply } => {
                 let recording = self.recording.as_mut().expect("opened for the hub's recording");
                 match result {
@@ -592,6 +655,34 @@ impl State_ {
         Ok(json!({"id": id, "duration": duration}))
     }
 
+    /// An engage at the KRC's period `p` \[s\] needs gains that passed their checks there.
+    fn period_allows_engage(&self, p: f64) -> Result<(), RpcError> {
+        let c = &self.period;
+        if same_period(p, c.checked) {
+            return Ok(());
+        }
+        match &c.refused {
+            Some((r, message)) if same_period(*r, p) => Err(RpcError::new(
+                ErrorCode::InvalidGains,
+                format!(
+                    "the KRC runs FRI at {:.3} ms, and the gains (checked at {:.3} ms, \
+                     controller.period) do not hold there: {message}",
+                    p * 1e3,
+                    c.checked * 1e3
+                ),
+            )),
+            _ => Err(RpcError::new(
+                ErrorCode::Busy,
+                format!(
+                    "the KRC runs FRI at {:.3} ms and the gains, checked at {:.3} ms, are being \
+                     checked there: engage again in a moment",
+                    p * 1e3,
+                    c.checked * 1e3
+                ),
+            )),
+        }
+    }
+
     fn answer(&mut self, method: Method) -> Result<Value, RpcError> {
         let status = self.daemon.status();
         let state = status.state;
@@ -601,6 +692,7 @@ impl State_ {
                 if state != State::Monitoring {
                     return Err(wrong_state("engage needs Monitoring; it is", state));
                 }
+                self.period_allows_engage(status.period)?;
                 self.session_request(Request::Start)?;
                 Ok(json!({"state": state, "requested": "engage"}))
             }
@@ -886,6 +978,11 @@ impl State_ {
                 "late_switches": s.late_switches,
             },
             "busy_poll": s.busy_poll,
+            "period": {
+                "fri": (s.period * 1e6).round() * 1e-6,
+                "checked": self.period.checked,
+                "refused": self.period.refused.as_ref().map(|(p, m)| json!({"fri": p, "message": m})),
+            },
             "timing": s.timing.summary(),
             "recording": self.recording.as_ref().map(|r| json!({
                 "on": r.recorder.is_some(),

@@ -40,6 +40,9 @@ pub(super) enum Job {
     Start { id: u64, plan: SharedPlan, from: Box<Desired<N>>, blend: Option<f64>, start: Started },
     /// Run the sampled-data check of `gains`, then (if it passes) the flexible one.
     Gains(Box<NewGains>),
+    /// Check `gains` (those in force) at the FRI period the KRC reports \[s\]; if they pass,
+    /// later gains are checked at it.
+    Period { period: f64, gains: Box<Gains<N>> },
     /// Open a recording (its directory, first file, queue and thread).
     Open { config: Box<RecordConfig>, info: Box<RecordingInfo>, backlog: Backlog, reply: Reply },
     /// Finish `recorder` with `last` as its closing status; `answer` is the reply's
@@ -83,6 +86,8 @@ pub(super) enum Done {
     Start { id: u64, result: Result<(Plan<N>, Plan<N>), RpcError>, start: Started },
     /// The checks of new gains (the rigid one, then the flexible one), passed or not.
     Gains { result: Result<(GainCheck, FlexibleCheck), RpcError>, gains: Box<NewGains> },
+    /// The checks at a new FRI period: passed, or why not (naming the period).
+    Period { period: f64, result: Result<(), String> },
     /// A recording opened with `config`, or why not.
     Open { result: Result<Box<Recorder>, RpcError>, config: Box<RecordConfig>, reply: Reply },
     /// A recording finished, or why not.
@@ -126,7 +131,17 @@ impl Planner {
         std::thread::Builder::new()
             .name("lwrd-planner".into())
             .spawn(move || {
-                let Basis { hierarchy, model, limits, law, sampled, elastic } = basis;
+                let Basis { hierarchy, model, limits, law, mut sampled, elastic } = basis;
+                // The rigid check (the fast first filter), then the flexible one.
+                let check = |gains: &Gains<N>, sampled: &SampledData| {
+                    let mut checked = hierarchy.clone();
+                    checked.set_gains(gains);
+                    let rigid = GainCheck::run(&model, &checked, law, sampled);
+                    rigid.verify()?;
+                    let flexible = FlexibleCheck::run(&model, &checked, law, sampled, &elastic)?;
+                    flexible.verify()?;
+                    Ok::<_, ControlError>((rigid, flexible))
+                };
                 for job in inbox {
                     let done = match job {
                         Job::Upload { params, taught, reply } => {
@@ -155,18 +170,22 @@ impl Planner {
                         }
                         Job::Gains(gains) => {
                             let result = guarded(ErrorCode::InvalidGains, || {
-                                let mut checked = hierarchy.clone();
-                                checked.set_gains(&gains.gains);
-                                let check = GainCheck::run(&model, &checked, law, &sampled);
-                                check.verify().map_err(|e| margin_error(&e, &gains.named))?;
-                                // The rigid check is the fast first filter; then the flexible.
-                                let flexible =
-                                    FlexibleCheck::run(&model, &checked, law, &sampled, &elastic)
-                                        .and_then(|f| f.verify().map(|()| f))
-                                        .map_err(|e| margin_error(&e, &gains.named))?;
-                                Ok((check, flexible))
+                                check(&gains.gains, &sampled)
+                                    .map_err(|e| margin_error(&e, &gains.named))
                             });
                             Done::Gains { result, gains }
+                        }
+                        Job::Period { period, gains } => {
+                            let invalid = |e: ControlError| {
+                                RpcError::new(ErrorCode::InvalidGains, e.to_string())
+                            };
+                            let result = guarded(ErrorCode::InvalidGains, || {
+                                let at = sampled.at_period(period).map_err(invalid)?;
+                                check(&gains, &at).map_err(invalid)?;
+                                Ok(at)
+                            });
+                            let result = result.map(|at| sampled = at).map_err(|e| e.message);
+                            Done::Period { period, result }
                         }
                         Job::Open { config, info, backlog, reply } => {
                             let result = guarded(ErrorCode::RecordingFailed, || {

@@ -152,3 +152,55 @@ fn the_stanford_program_at_1_ms_engages_survives_a_fall_back_and_closes() {
 fn the_stanford_program_at_2_ms_engages_survives_a_fall_back_and_closes() {
     stanford_program_at(2);
 }
+
+/// Engages over the socket, retrying while the gains are being checked at the KRC's period;
+/// the answer that ended the tries.
+fn engage_when_checked(
+    c: &mut lwrd::ipc::Client,
+) -> Result<serde_json::Value, lwrd::ipc::ClientError> {
+    use lwrd::ipc::protocol::ErrorCode;
+    for _ in 0..500 {
+        match c.call("engage", None) {
+            Err(lwrd::ipc::ClientError::Rpc(e)) if e.code == ErrorCode::Busy => {
+                assert!(e.message.contains("being checked"), "{}", e.message);
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            other => return other,
+        }
+    }
+    panic!("the check at the KRC's period never came back");
+}
+
+#[test]
+fn a_krc_at_2_ms_is_engaged_once_the_gains_pass_there_and_refused_where_they_do_not() {
+    use crate::common::rig::{Rig, code, wait_state};
+    use lwrd::ipc::protocol::ErrorCode;
+    // Checked at 1 ms (controller.period); the KRC opens FRI at 2 ms. The 2 ms hierarchy's
+    // gains pass there: checked on the planner, approved, engaged.
+    let sets = ["peer.period_ms=2"];
+    let hierarchy = crate::common::repo_path("config/hierarchy-lwr-2ms.toml");
+    let rig = Rig::with_krc("period-2ms", |c| c.daemon.controller.hierarchy = hierarchy, &sets);
+    let mut c = rig.client();
+    wait_state(&mut c, "Monitoring");
+    engage_when_checked(&mut c).unwrap();
+    let running = wait_state(&mut c, "Running");
+    assert_eq!(running["period"]["checked"], running["period"]["fri"], "{}", running["period"]);
+    assert!((running["period"]["fri"].as_f64().unwrap() - 0.002).abs() < 1e-7);
+    drop(rig);
+    // The shipped gains do not hold at 2 ms (the joint level's damping): the engage is
+    // refused naming both periods and the level, and the status says why.
+    let rig = Rig::with_krc("period-2ms-refused", |_| {}, &sets);
+    let mut c = rig.client();
+    wait_state(&mut c, "Monitoring");
+    let (code_, _, message) = code(engage_when_checked(&mut c).unwrap_err());
+    assert_eq!(code_, ErrorCode::InvalidGains, "{message}");
+    assert!(
+        message.contains("at 2.000 ms") && message.contains("checked at 1.000 ms"),
+        "{message}"
+    );
+    assert!(message.contains("level 3") && message.contains("T = 0.002 s"), "{message}");
+    let status = c.call("status", None).unwrap();
+    assert_eq!(status["state"], "Monitoring", "nothing moved");
+    let refused = &status["period"]["refused"];
+    assert!(refused["message"].as_str().unwrap().contains("level 3"), "{refused}");
+}
