@@ -250,11 +250,11 @@ class Session(unittest.TestCase):
 
     def test_set_gains_accepted_and_refused(self) -> None:
         done = self.client.set_gains(
-            [{"level": 1, "stiffness": [1400.0, 1400.0, 1300.0]}], ramp=0.5
+            [{"level": 1, "stiffness": [2100.0, 2000.0, 1900.0]}], ramp=0.5
         )
         self.assertEqual(done["ramp"], 0.5)
         self.assertEqual(done["gains"][0]["level"], 1)
-        self.assertEqual(done["gains"][0]["stiffness"], [1400.0, 1400.0, 1300.0])
+        self.assertEqual(done["gains"][0]["stiffness"], [2100.0, 2000.0, 1900.0])
         self.assertIn("levels", done["gain_check"])
         self.client.set_gains([{"level": 1, "stiffness": 1500.0, "damping_ratio": 0.7}])
         with self.assertRaises(lwrd.LwrdError) as e:
@@ -573,6 +573,29 @@ class Faults(unittest.TestCase):
                 self.assertIn("cancelled", errors[0].message)
                 self.assertIn("silent", errors[0].message)
                 self.assertEqual(c.status()["state"], "Waiting")
+        finally:
+            sys_.close()
+
+
+    def test_fri_close_ends_the_krl_program_and_a_new_one_is_served(self) -> None:
+        sys_ = system.System()
+        try:
+            sys_.monitoring()
+            with sys_.client() as c:
+                running(c)
+                with self.assertRaises(lwrd.LwrdError) as e:
+                    c.fri_close()
+                assert_error(self, e.exception, "wrong_state", None)
+                c.disengage(timeout=LONG)
+                self.assertEqual(c.fri_close(timeout=LONG)["state"], "Waiting")
+                # The simulated KRL program closed FRI and ended: its process exits.
+                assert sys_.peer is not None
+                self.assertEqual(sys_.peer.wait(timeout=LONG), 0, sys_.logs())
+                sys_.peer = None
+                last = c.status()["last_request"]
+                self.assertEqual((last["request"], last["outcome"]), ("fri_close", "accepted"))
+                sys_.start_peer()
+                self.assertEqual(sys_.monitoring()["state"], "Monitoring")
         finally:
             sys_.close()
 

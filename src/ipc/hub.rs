@@ -697,7 +697,8 @@ impl State_ {
                 Ok(json!({"state": state, "requested": "engage"}))
             }
             Method::Disengage => {
-                if !matches!(state, State::Starting | State::Engaging | State::Running) {
+                let states = [State::Starting, State::Engaging, State::Running, State::Closing];
+                if !states.contains(&state) {
                     return Err(wrong_state("nothing to disengage", state));
                 }
                 self.session_request(Request::Stop)?;

@@ -22,41 +22,53 @@
 //! # The KRL handshake
 //!
 //! There is no start command in FRI: the KRL program calls `friStart`. The virtual KRL
-//! program is the shipped one, `config/krl/lwrd.src` (`tests/it/deploy_krl.rs` ties the two),
-//! with the Stanford FRI-Library's numbers; the indices are configurable
-//! ([`HandshakeConfig`], 0-based; KRL index = index + 1):
+//! program is `krc.handshake.program` ([`fri_protocol::KrlProgram`]): lwrd's own,
+//! `config/krl/lwrd.src` (`tests/it/deploy_krl.rs` ties the two), or the Stanford
+//! FRI-Library's `FRIControl.src`; the slots and numbers of both are the table of
+//! [`fri_protocol::krl`] (0-based; KRL index = index + 1): `cmd.krl.intData[14]` the
+//! strategy wanted, `[15]` the request (10 `friStart`, 20 `friStop`, lwrd's 30 or
+//! Stanford's close token `friClose`); `msr.krl.intData[15]` the program's status,
+//! `[14]` lwrd's error code ([`Check::code`], cleared by the next `friStart`) or Stanford's
+//! close token (30, or 40 after a run closed with 30).
 //!
-//! | direction | field (default) | values |
-//! |---|---|---|
-//! | remote → KRL | `cmd.krl.intData[14]` | requested strategy: 10 joint position, 30 joint impedance, 0 none |
-//! | remote → KRL | `cmd.krl.intData[15]` | request: 10 `friStart`, 20 `friStop`, 30 `friClose` |
-//! | KRL → remote | `msr.krl.intData[15]` | status: 10 after `friOpen`/`friStop` (MON, ready), 20 after `friStart` (CMD), 30 closing (before `friClose`) |
-//! | KRL → remote | `msr.krl.intData[14]` | error code of the last check that fired ([`Check::code`]), 0 none; cleared by the next `friStart` |
+//! **lwrd's program**, in the cycle whose answer carries the request (a remote must wait for
+//! the status, not count cycles):
 //!
-//! - At start (and after a restart) the program calls `friOpen(period)`: state MON, status
-//!   10, the configured strategy (`robot.control` 1 or 3), the robot held where it stands.
+//! - At start (and after a restart) `friOpen(period)`: state MON, status 10, the configured
+//!   strategy (`robot.control` 1 or 3), the robot held where it stands.
 //! - A strategy request different from the active one is carried out in MON only; in CMD
 //!   (or for a number other than 10 and 30; Cartesian impedance, 20, is not emulated) it is
 //!   refused and reported (check 8).
 //! - `friStart` (request 10 in MON) waits until the quality has been at least
-//!   `start_quality` (default PERFECT) for `start_cycles` (default 100) consecutive cycles,
-//!   the drives' brakes are released, `addJntTrq` is near zero (check 4) and the position
-//!   is mirrored (check 3); then CMD, status 20, the code cleared, and the command flags of
-//!   that answer are latched. `friStart` is called once per request
-//!   (`rearm_after_fallback`): after a refused start (check 4, or not mirrored) and after
-//!   a fall-back to MON the request must first be withdrawn (any other value) before the
-//!   next `friStart`.
+//!   `start_quality` (default PERFECT) for `start_cycles` (default 100) consecutive cycles
+//!   and the drives' brakes are released, then asks the controller (below); in CMD, status
+//!   20 and the code cleared. `friStart` is called once per request
+//!   (`rearm_after_fallback`): after a refused start and after a fall-back to MON the
+//!   request must first be withdrawn (any other value) before the next `friStart`.
 //! - `friStop` (20 in CMD): MON, status 10, the robot held at the last commanded position.
 //! - `friClose` (30): `friStop` first if in CMD, then status 30 in MON for `close_cycles`
 //!   datagrams (default 100: the program's `WAIT SEC 0.1` at 1 ms), then `friClose`: one
 //!   datagram with state OFF, then silence: the peer ends (`on_close = "exit"`) or the
 //!   program starts over after `reopen_ms` (`"reopen"`).
-//! - The program's clean-up before `friOpen` (`friStop`, `friClose` in case FRI was left
-//!   open): a start over ([`Krc::restart`], `"reopen"`) always passes through OFF and
-//!   silence, so `friOpen` starts from a closed interface.
-//! - The real program reads the requests once per 12 ms loop; the emulator acts in the
-//!   cycle whose answer carries them (a remote must wait for the status, not count
-//!   cycles).
+//!
+//! **The Stanford program** runs its statements on simulated time, at the end of each
+//! cycle, on the user data of the last command received (kept across restarts, as the
+//! controller keeps `$FRI_FRM_INT`): its close token chosen from the request the last run
+//! left, `friOpen`, status 0 for its message's 0.3 s, then 10; its loop every 50 ms: a start
+//! request while its status is not 20 commits the strategy, waits 0.3 s (its message),
+//! calls `friStart(1.0)` once whatever the link, waits 0.3 s and sets 20 whether CMD was
+//! entered or not; a stop request while its status is not 10 calls `friStop`, waits 0.3 s,
+//! sets 10; a fall-back to MON leaves 20; the request equal to its token leaves the loop
+//! (`friStop` and 0.3 s first if the status is 20), then `friClose`: one datagram with
+//! state OFF, then silence (`on_close` as above).
+//!
+//! **The controller's own `friStart`** (both): refused (MON stays) while the brakes are on,
+//! below OK quality (Stanford's; lwrd's program waited for more), with the position not
+//! mirrored (check 3) or `addJntTrq` not near zero (check 4); otherwise CMD, and the
+//! command flags of that answer are latched. The program's clean-up before `friOpen`
+//! (`friStop`, `friClose` in case FRI was left open): a start over ([`Krc::restart`],
+//! `"reopen"`) always passes through OFF and silence, so `friOpen` starts from a closed
+//! interface.
 //!
 //! # The control laws
 //!
