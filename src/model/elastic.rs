@@ -141,7 +141,8 @@ impl<const N: usize> ElasticJoints<N> {
 }
 
 /// The KRC's joint-torque loop: the apparent motor inertia `B_θ` [kg·m²] per joint and the
-/// loop's damping ratio `ζ` against a clamped link (see the [module](self) documentation).
+/// loop's damping ratio `ζ` against a clamped link (derived in this module's source,
+/// `src/model/elastic.rs`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TorqueLoop<const N: usize> {
     /// `B_θ` [kg·m²], `0 < B_θ ≤ B`: the motor inertia the link feels.
