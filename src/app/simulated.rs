@@ -177,6 +177,9 @@ impl Simulated {
         let rt = daemon.rt_report().clone();
         let fri = daemon.local_addr();
         let mut sim_config = SimConfig::load(sim)?;
+        // The simulated KRC runs the KRL program the daemon is configured for (and opens
+        // FRI at its period unless the simulator's file sets one).
+        sim_config.krc.handshake.program = config.krl.program;
         sim_config.apply(&Overrides {
             remote: Some(fri),
             clock: Some(clock.clock),

@@ -175,7 +175,7 @@ impl Topic {
                     "fault": nullable(json!({ "type": "string", "description": "the fault, as the daemon words it" })),
                     "fault_detail": nullable(json!({ "type": "string", "description": "the fault's variant and numbers" })),
                     "cycle": nullable(count("the session cycle of the fault")),
-                    "request": nullable(names(&["Start", "Stop", "Recover"])),
+                    "request": nullable(request()),
                     "evidence": {
                         "type": "array",
                         "description": "fault: the last cycle records up to and including the faulting one, oldest first",
@@ -321,7 +321,12 @@ fn state() -> Value {
         "Stopping",
         "Braking",
         "Faulted",
+        "Closing",
     ])
+}
+
+fn request() -> Value {
+    names(&["Start", "Stop", "Recover", "Close"])
 }
 
 fn histogram(description: &str) -> Value {
@@ -868,4 +873,48 @@ pub(crate) fn encode_status(status: &Status, recorder: RecorderCounts, out: &mut
             recorder,
         },
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every session state and request a recording can carry is in its schema's enum (a
+    /// viewer validating the file would reject the message otherwise).
+    #[test]
+    fn every_state_and_request_is_in_the_schemas() {
+        let listed = |v: Value| -> Vec<String> {
+            v["enum"].as_array().unwrap().iter().map(|s| s.as_str().unwrap().to_owned()).collect()
+        };
+        let states = listed(state());
+        for s in [
+            State::Waiting,
+            State::Monitoring,
+            State::Starting,
+            State::Engaging,
+            State::Running,
+            State::Stopping,
+            State::Braking,
+            State::Faulted,
+            State::Closing,
+        ] {
+            // A state added to the session fails to compile here until it is listed.
+            match s {
+                State::Waiting
+                | State::Monitoring
+                | State::Starting
+                | State::Engaging
+                | State::Running
+                | State::Stopping
+                | State::Braking
+                | State::Faulted
+                | State::Closing => {}
+            }
+            assert!(states.contains(&state_name(s).to_owned()), "{s:?}");
+        }
+        let requests = listed(request());
+        for r in [Request::Start, Request::Stop, Request::Recover, Request::Close] {
+            assert!(requests.contains(&request_name(r).to_owned()), "{r:?}");
+        }
+    }
 }

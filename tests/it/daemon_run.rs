@@ -169,3 +169,63 @@ fn the_clock_flags_need_the_simulated_krc_and_exclude_each_other() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("cannot be used with"), "{err}");
 }
+
+/// `lwrd run --sim` with `[krl] program = "stanford"`: the simulated KRC in the process runs
+/// the Stanford program too, at its 2 ms; `lwrd ctl` engages, sees the period, and closes
+/// the program (`fri-close --wait`: the FRI session over); SIGTERM then exits 0.
+#[test]
+fn run_sim_plays_the_configured_krl_program_and_ctl_closes_it() {
+    let dir = std::env::temp_dir().join(format!("lwrd-run-stanford-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = config(&dir, free_port());
+    let hierarchy = repo_path("config/hierarchy-lwr-2ms.toml");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lwrd"))
+        .args(["run", "--sim", "--lockstep", "--config"])
+        .arg(&config)
+        .arg("--sim-config")
+        .arg(repo_path("config/sim.toml"))
+        .args(["--set", "krl.program=\"stanford\"", "--set", "controller.period=0.002"])
+        .arg("--set")
+        .arg(format!("controller.hierarchy={:?}", hierarchy.display().to_string()))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let ctl = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_lwrd"))
+            .args(["ctl", "--socket"])
+            .arg(dir.join("lwrd.sock"))
+            .args(args)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        (out.status.success(), text, String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !dir.join("lwrd.sock").exists() {
+        assert!(Instant::now() < deadline, "no socket");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let (ok, _, err) = ctl(&["engage", "--wait", "--timeout", "60"]);
+    assert!(ok, "{err}");
+    let (ok, out, err) = ctl(&["--json", "status"]);
+    assert!(ok, "{err}");
+    let status: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(status["state"], "Running");
+    assert_eq!(status["period"]["fri"], 0.002, "the Stanford program's friOpen(2)");
+    let (ok, _, err) = ctl(&["fri-close"]);
+    assert!(!ok && err.contains("Running"), "fri-close needs Monitoring or Faulted: {err}");
+    let (ok, _, err) = ctl(&["disengage", "--wait", "--timeout", "60"]);
+    assert!(ok, "{err}");
+    let (ok, _, err) = ctl(&["fri-close", "--wait", "--timeout", "60"]);
+    assert!(ok, "{err}");
+    let (ok, out, err) = ctl(&["--json", "status"]);
+    assert!(ok, "{err}");
+    let status: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(status["state"], "Waiting", "{status}");
+    assert_eq!(status["last_request"]["request"], "fri_close");
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    assert!(child.wait().unwrap().success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
