@@ -100,19 +100,7 @@ fn ready_watchdog_and_sigterm_stop() {
     assert!(running.iter().filter(|m| m.contains("WATCHDOG=1")).count() >= 2, "{running:?}");
 
     // `lwrd ctl` reaches it through the control socket.
-    let ctl = |args: &[&str]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_lwrd"))
-            .args(["ctl", "--socket"])
-            .arg(dir.join("lwrd.sock"))
-            .args(args)
-            .output()
-            .unwrap();
-        (
-            out.status.success(),
-            String::from_utf8_lossy(&out.stdout).into_owned(),
-            String::from_utf8_lossy(&out.stderr).into_owned(),
-        )
-    };
+    let ctl = |args: &[&str]| crate::common::cli::ctl(&dir.join("lwrd.sock"), args);
     let (ok, out, err) = ctl(&["--json", "status"]);
     assert!(ok, "{err}");
     let status: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
@@ -191,16 +179,7 @@ fn run_sim_plays_the_configured_krl_program_and_ctl_closes_it() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let ctl = |args: &[&str]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_lwrd"))
-            .args(["ctl", "--socket"])
-            .arg(dir.join("lwrd.sock"))
-            .args(args)
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout).into_owned();
-        (out.status.success(), text, String::from_utf8_lossy(&out.stderr).into_owned())
-    };
+    let ctl = |args: &[&str]| crate::common::cli::ctl(&dir.join("lwrd.sock"), args);
     let deadline = Instant::now() + Duration::from_secs(60);
     while !dir.join("lwrd.sock").exists() {
         assert!(Instant::now() < deadline, "no socket");

@@ -4,26 +4,10 @@
 //! it was in; `upload --start` while the session is still starting waits for `Running`
 //! instead of failing.
 
+use crate::common::cli::ctl;
 use crate::common::repo_path;
 use crate::common::rig::{Rig, wait_state};
-use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
-
-/// `lwrd ctl --socket PATH ARGS…`: success, stdout, stderr.
-fn ctl(socket: &Path, args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_lwrd"))
-        .args(["ctl", "--socket"])
-        .arg(socket)
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[test]
 fn engage_and_disengage_wait_for_their_state() {

@@ -1,7 +1,7 @@
 //! `lwrd` as a command for the integration tests: run it from the repository, a scratch
 //! folder per test, its output when it succeeds or is refused.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// `lwrd ARGS` run in the repository.
@@ -31,4 +31,19 @@ pub fn ok(out: &Output) -> String {
 pub fn refused(out: &Output) -> String {
     assert!(!out.status.success(), "accepted: {}", String::from_utf8_lossy(&out.stdout));
     String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// `lwrd ctl --socket PATH ARGS…`: success, stdout, stderr.
+pub fn ctl(socket: &Path, args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_lwrd"))
+        .args(["ctl", "--socket"])
+        .arg(socket)
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
