@@ -22,5 +22,5 @@ pub use host::{DEFAULT_SWITCH_LEAD, Daemon, DaemonError};
 
 pub use session::{
     Cancel, Counters, Fault, GravityCompensation, LastRequest, N, Outcome, REORDER_WINDOW, Request,
-    Session, SessionConfig, State,
+    Session, SessionConfig, State, same_period,
 };

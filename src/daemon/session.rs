@@ -445,6 +445,11 @@ impl SessionConfig {
     }
 }
 
+/// Whether two FRI periods \[s\] are the same, within the rounding of the KRC's f32.
+pub fn same_period(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-7
+}
+
 /// How far behind the newest a datagram may be and still count as overtaken on the way
 /// (ignored); one further behind means the robot restarted its counter.
 pub const REORDER_WINDOW: u16 = 64;
@@ -1035,7 +1040,7 @@ impl Session {
     fn take_request(&mut self, was_waiting: bool, now: f64) {
         let Some(request) = self.pending.take() else { return };
         let state = if was_waiting { State::Waiting } else { self.state };
-        let unchecked = (self.period - self.config.checked_period).abs() > 1e-7;
+        let unchecked = !same_period(self.period, self.config.checked_period);
         if request == Request::Start && state == State::Monitoring && unchecked {
             let why = Cancel::PeriodUnchecked {
                 period_ms: self.period * 1e3,

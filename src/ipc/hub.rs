@@ -30,6 +30,7 @@ use super::teach::{self, Taught};
 use crate::control::Gains;
 use crate::daemon::{
     CycleRecord, Daemon, DaemonError, LoopCommand, N, Request, ScheduledPlan, State, Status,
+    same_period,
 };
 use crate::record::{RecordConfig, RecordSummary, Recorder, RecorderCounts, RecordingInfo};
 use crate::rt::{Backlog, Watchdog};
@@ -180,11 +181,6 @@ struct PeriodCheck {
     pending: Option<f64>,
     /// \[s\], and the check's message.
     refused: Option<(f64, String)>,
-}
-
-/// Two FRI periods \[s\] are the same within a float's rounding (the KRC sends f32).
-fn same_period(a: f64, b: f64) -> bool {
-    (a - b).abs() < 1e-7
 }
 
 /// The requests prepared one at a time by the planner.
